@@ -1,0 +1,1 @@
+"""Command line of urbannav (typer + rich). Entry point: :func:`urbannav.cli.main.main`."""

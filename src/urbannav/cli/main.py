@@ -1,0 +1,61 @@
+"""The ``urbannav`` command: a thin layer that parses, loads, runs, saves and reports.
+
+Exit status: 0 success; 2 bad input (one line ``error: FILE: field: what (got VALUE)`` on
+stderr, no traceback); 1 internal error.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from urbannav.errors import InputError
+
+app = typer.Typer(
+    name="urbannav",
+    help="Navigation trade studies of small unmanned aircraft in cities.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _register() -> None:
+    """Attach each command group. One line per verb; a verb that does not exist is absent."""
+    from urbannav.cli import scenario_cmds
+
+    scenario_cmds.register(app)
+    # --- verbs registered by their subpackages (one line each) ---
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console-script entry point; maps :class:`InputError` to exit status 2."""
+    _register()
+    try:
+        app(args=argv, standalone_mode=False)
+    except InputError as err:
+        print(err.one_line(), file=sys.stderr)
+        sys.exit(2)
+    except typer.Exit as ex:
+        sys.exit(ex.exit_code)
+    except SystemExit:
+        raise
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        sys.exit(130)
+    except Exception as ex:  # click usage errors and internal errors
+        import click
+
+        if isinstance(ex, click.exceptions.UsageError):
+            print(f"error: {ex.format_message()}", file=sys.stderr)
+            sys.exit(2)
+        if isinstance(ex, click.exceptions.Abort):
+            print("error: aborted", file=sys.stderr)
+            sys.exit(130)
+        print(f"internal error: {type(ex).__name__}: {ex}", file=sys.stderr)
+        sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()
