@@ -1,0 +1,11 @@
+"""urbannav: navigation trade studies of small unmanned aircraft in cities.
+
+A reproduction and extension of Rufa & Atkins, "UAS Navigation in the Urban Environment:
+A Systems Analysis" (2016), with JAX as the numerical core.
+"""
+
+__version__ = "0.1.0"
+
+from urbannav.config import Scenario, load_scenario  # noqa: E402
+
+__all__ = ["Scenario", "__version__", "load_scenario"]

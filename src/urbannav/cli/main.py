@@ -6,22 +6,28 @@ stderr, no traceback); 1 internal error.
 
 from __future__ import annotations
 
+import os
 import sys
 
 import typer
 
 from urbannav.errors import InputError
 
-app = typer.Typer(
-    name="urbannav",
-    help="Navigation trade studies of small unmanned aircraft in cities.",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-)
+
+def build_app() -> typer.Typer:
+    """A fresh top-level app with every command group attached."""
+    app = typer.Typer(
+        name="urbannav",
+        help="Navigation trade studies of small unmanned aircraft in cities.",
+        no_args_is_help=True,
+        add_completion=False,
+        pretty_exceptions_enable=False,
+    )
+    _register(app)
+    return app
 
 
-def _register() -> None:
+def _register(app: typer.Typer) -> None:
     """Attach each command group. One line per verb; a verb that does not exist is absent."""
     from urbannav.cli import scenario_cmds
 
@@ -31,9 +37,9 @@ def _register() -> None:
 
 def main(argv: list[str] | None = None) -> None:
     """Console-script entry point; maps :class:`InputError` to exit status 2."""
-    _register()
+    app = build_app()
     try:
-        app(args=argv, standalone_mode=False)
+        rc = app(args=argv, standalone_mode=False)
     except InputError as err:
         print(err.one_line(), file=sys.stderr)
         sys.exit(2)
@@ -44,7 +50,7 @@ def main(argv: list[str] | None = None) -> None:
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         sys.exit(130)
-    except Exception as ex:  # click usage errors and internal errors
+    except Exception as ex:  # noqa: BLE001  # click usage errors and internal errors
         import click
 
         if isinstance(ex, click.exceptions.UsageError):
@@ -53,8 +59,11 @@ def main(argv: list[str] | None = None) -> None:
         if isinstance(ex, click.exceptions.Abort):
             print("error: aborted", file=sys.stderr)
             sys.exit(130)
+        if os.environ.get("URBANNAV_DEBUG"):
+            raise
         print(f"internal error: {type(ex).__name__}: {ex}", file=sys.stderr)
         sys.exit(1)
+    sys.exit(rc if isinstance(rc, int) else 0)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,212 @@
+"""Extended Kalman filter with clone slots for delayed measurements (Sec. III.E.1, Eqs. 8-11).
+
+State layout: ``x (n,)`` with ``n = nx * (1 + n_slots)``; rows ``0:nx`` are the current state
+(``nx = 12`` for the aircraft, Eq. 1) and rows ``nx(1+s) : nx(2+s)`` hold clone slot ``s``
+(stochastic cloning, Roumeliotis & Burdick; see :mod:`urbannav.filters.delayed`).
+
+Predict (Eqs. 8-9), with ``f`` the discrete step (RK4 of the nonlinear model) and
+``F = ∂f/∂x`` its Jacobian by forward-mode AD::
+
+    x⁻_c = f(x_c, u),   x⁻_s = x_s                       (clones are not propagated)
+    P⁻   = blkdiag(F, I) P blkdiag(F, I)ᵀ + blkdiag(Q, 0)
+
+Update (Eqs. 10-11, Joseph form), ``H_a (m, n)`` the measurement matrix placed in the columns
+of the block the measurement refers to (the current state, or a clone)::
+
+    ν = z − H_a x⁻,   S = H_a P⁻ H_aᵀ + R,   K = P⁻ H_aᵀ S⁻¹
+    x = x⁻ + K ν,     P = (I − K H_a) P⁻ (I − K H_a)ᵀ + K R Kᵀ   (then symmetrised)
+    NIS = νᵀ S⁻¹ ν
+
+The update is masked by ``valid``: when it is False the state comes back unchanged and the
+innovation and NIS are NaN. No Python branching on traced values.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from urbannav.filters import linalg
+
+
+class EKFState(NamedTuple):
+    """``x (n,)``, ``P (n, n)`` with ``n = nx (1 + n_slots)``; ``occupied (n_slots,)`` bool marks
+    slots that hold a live clone (its shape also fixes ``n_slots`` statically)."""
+
+    x: jnp.ndarray
+    P: jnp.ndarray
+    occupied: jnp.ndarray
+
+
+class UpdateInfo(NamedTuple):
+    """Per-update diagnostics: ``innovation (m,)`` and scalar ``nis`` (NaN when not valid)."""
+
+    innovation: jnp.ndarray
+    nis: jnp.ndarray
+
+
+def n_slots(state) -> int:
+    """Number of clone slots (static, from the shape of ``occupied``)."""
+    return state.occupied.shape[0]
+
+
+def block_size(state: EKFState) -> int:
+    """Size ``nx`` of one block (static)."""
+    return state.x.shape[0] // (1 + n_slots(state))
+
+
+def init(x0, P0, n_slots: int = 0) -> EKFState:
+    """Filter state with mean ``x0 (nx,)``, covariance ``P0 (nx, nx)`` and ``n_slots`` empty slots.
+
+    Empty slots hold zeros with zero covariance (they carry no information until a clone).
+    """
+    x0 = jnp.asarray(x0)
+    P0 = jnp.asarray(P0, dtype=x0.dtype)
+    nx = x0.shape[0]
+    n = nx * (1 + n_slots)
+    x = jnp.zeros((n,), x0.dtype).at[:nx].set(x0)
+    P = jnp.zeros((n, n), x0.dtype).at[:nx, :nx].set(P0)
+    return EKFState(x, P, jnp.zeros((n_slots,), bool))
+
+
+def predict(state: EKFState, u, step_fn: Callable, Q) -> EKFState:
+    """Propagate the current block through ``step_fn(x (nx,), u) -> x_next (nx,)`` (Eqs. 8-9).
+
+    ``F = jacfwd(step_fn)`` at the current mean; clones held; ``Q (nx, nx)`` added to the current
+    block only. Returns the predicted state (covariance symmetrised).
+    """
+    x, P = state.x, state.P
+    nx = block_size(state)
+    xc = x[:nx]
+
+    def f(xx):
+        y = step_fn(xx, u)
+        return y, y
+
+    F, x_next = jax.jacfwd(f, has_aux=True)(xc)
+    F = F.astype(P.dtype)
+    P = P.at[:nx, :].set(F @ P[:nx, :])
+    P = P.at[:, :nx].set(P[:, :nx] @ F.T)
+    P = P.at[:nx, :nx].add(jnp.asarray(Q, P.dtype))
+    x = x.at[:nx].set(x_next.astype(x.dtype))
+    return state._replace(x=x, P=linalg.symmetrise(P))
+
+
+def measurement_matrix(state, idx=None, H=None, slot=None) -> jnp.ndarray:
+    """``H_a (m, n)``: ``H (m, nx)`` (or the selection of ``idx``) in the columns of ``slot``."""
+    nx = block_size(state)
+    n = state.x.shape[0]
+    dtype = state.x.dtype
+    if H is None:
+        if idx is None:
+            raise ValueError("give idx (tuple of state indices) or H (m, nx)")
+        H = linalg.selection_matrix(tuple(int(i) for i in idx), nx, dtype)
+    H = jnp.asarray(H, dtype)
+    return linalg.place_columns(H, n, linalg.block_start(nx, slot))
+
+
+def _split_obs(idx, R, H, sigma):
+    """Accept ``idx`` or ``H`` (an array passed positionally as ``idx`` is taken as ``H``) and
+    ``R`` or ``sigma`` (a 1-D array passed as ``R`` is taken as ``sigma``)."""
+    if idx is not None and not isinstance(idx, tuple | list):
+        H, idx = idx, None
+    noise = R if R is not None else sigma
+    if noise is None:
+        raise ValueError("give R (m, m) or sigma (m,)")
+    return idx, H, noise
+
+
+def update(
+    state: EKFState,
+    z,
+    idx=None,
+    R=None,
+    valid=True,
+    slot=None,
+    *,
+    H=None,
+    sigma=None,
+) -> tuple[EKFState, UpdateInfo]:
+    """Joseph-form EKF update with measurement ``z (m,)`` (Eqs. 10-11).
+
+    ``idx``: static tuple of measured state indices within a block, or ``H (m, nx)``.
+    ``R (m, m)`` or ``sigma (m,)``. ``valid``: traced bool mask. ``slot``: ``None`` (measurement
+    of the current state) or the clone slot ``s`` it refers to (int, static or traced).
+    Returns ``(state, UpdateInfo(innovation (m,), nis ()))``.
+    """
+    idx, H, noise = _split_obs(idx, R, H, sigma)
+    x, P = state.x, state.P
+    dtype = x.dtype
+    n = x.shape[0]
+    Ha = measurement_matrix(state, idx=idx, H=H, slot=slot)
+    Rm = linalg.noise_cov(jnp.asarray(noise, dtype))
+    valid = jnp.asarray(valid, bool)
+    z = jnp.asarray(z, dtype)
+    zhat = Ha @ x
+    # Invalid measurements may carry NaN; replace them so no NaN is ever computed.
+    z = jnp.where(valid, z, zhat)
+    Rm = jnp.where(valid, Rm, jnp.eye(Rm.shape[0], dtype=dtype))
+    nu = z - zhat
+    PHt = P @ Ha.T
+    S = linalg.symmetrise(Ha @ PHt + Rm)
+    K = linalg.chol_solve_right(PHt, S)
+    IKH = jnp.eye(n, dtype=dtype) - K @ Ha
+    P_new = linalg.symmetrise(IKH @ P @ IKH.T + K @ Rm @ K.T)
+    x_new = x + K @ nu
+    nis = linalg.quad_inv(nu, S)
+    nan = jnp.asarray(jnp.nan, dtype)
+    out = state._replace(x=jnp.where(valid, x_new, x), P=jnp.where(valid, P_new, P))
+    return out, UpdateInfo(jnp.where(valid, nu, nan), jnp.where(valid, nis, nan))
+
+
+def mean_cov(state: EKFState) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """Mean ``(nx,)`` and covariance ``(nx, nx)`` of the current block."""
+    nx = block_size(state)
+    return state.x[:nx], state.P[:nx, :nx]
+
+
+def clone(state: EKFState, slot, do=True) -> EKFState:
+    """Copy the current block into clone slot ``slot`` when ``do`` (stochastic cloning).
+
+    ``x_s ← x_c``; ``P[s, :] ← P[c, :]``, ``P[:, s] ← P[:, c]``, ``P[s, s] ← P[c, c]`` so that the
+    cross-covariance of clone and current state is ``P_cc``. ``slot``: int (static or traced),
+    ``do``: bool (static or traced), applied as a mask.
+    """
+    nx = block_size(state)
+    n = state.x.shape[0]
+    s0 = linalg.block_start(nx, slot)
+    # J (n, n): identity except that rows of the slot copy rows of the current block.
+    Jrows = jnp.eye(n, dtype=state.x.dtype)
+    sel = linalg.place_columns(jnp.eye(nx, dtype=state.x.dtype), n, 0)  # (nx, n) picks current
+    Jrows = jax.lax.dynamic_update_slice(Jrows, sel, (jnp.asarray(s0, jnp.int32), jnp.int32(0)))
+    x_new = Jrows @ state.x
+    P_new = linalg.symmetrise(Jrows @ state.P @ Jrows.T)
+    do = jnp.asarray(do, bool)
+    occ = state.occupied.at[slot].set(True)
+    return EKFState(
+        jnp.where(do, x_new, state.x),
+        jnp.where(do, P_new, state.P),
+        jnp.where(do, occ, state.occupied),
+    )
+
+
+def release(state: EKFState, slot, do=True) -> EKFState:
+    """Marginalise clone slot ``slot`` when ``do``: zero its mean, rows and columns of ``P``.
+
+    For a Gaussian, marginalising a block is dropping it; zeroing keeps shapes static and leaves
+    the joint distribution of the other blocks unchanged (the slot then carries no information).
+    """
+    nx = block_size(state)
+    n = state.x.shape[0]
+    s0 = linalg.block_start(nx, slot)
+    keep = jnp.ones((n,), state.x.dtype)
+    keep = jax.lax.dynamic_update_slice(
+        keep, jnp.zeros((nx,), state.x.dtype), (jnp.asarray(s0, jnp.int32),)
+    )
+    do = jnp.asarray(do, bool)
+    keep = jnp.where(do, keep, jnp.ones_like(keep))
+    occ = jnp.where(do, state.occupied.at[slot].set(False), state.occupied)
+    return EKFState(state.x * keep, state.P * keep[:, None] * keep[None, :], occ)

@@ -1,0 +1,33 @@
+"""PRNG streams of the sensors: one per sensor instance, keyed by its NAME.
+
+    sensor_key      = fold_in(fold_in(run_key, SENSOR_DOMAIN), name_hash(name))
+    acquisition_key = fold_in(sensor_key, k)          (k = acquisition step)
+
+so a sensor's noise sequence depends only on the run key, its own name and the acquisition
+steps: adding, removing or reordering other sensors never changes it. ``name_hash`` is a stable
+32-bit hash (BLAKE2s of the UTF-8 name), not Python's salted ``hash``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+
+import jax
+
+#: Separates the sensors' streams from other users of the run key (filters, initial state).
+SENSOR_DOMAIN = int.from_bytes(hashlib.blake2s(b"urbannav.sensors").digest()[:4], "little") >> 1
+
+
+def name_hash(name: str) -> int:
+    """Stable hash of a sensor instance name, in ``[0, 2**31)`` (fits ``fold_in``'s uint32)."""
+    return int.from_bytes(hashlib.blake2s(name.encode("utf-8")).digest()[:4], "little") >> 1
+
+
+def sensor_key(run_key: jax.Array, name: str) -> jax.Array:
+    """The PRNG key of sensor instance ``name`` in the run of ``run_key`` (jit/vmap-safe)."""
+    return jax.random.fold_in(jax.random.fold_in(run_key, SENSOR_DOMAIN), name_hash(name))
+
+
+def acquisition_key(sensor_key_: jax.Array, k) -> jax.Array:
+    """The key of the measurement acquired at step ``k`` (int, may be traced)."""
+    return jax.random.fold_in(sensor_key_, k)
