@@ -162,26 +162,40 @@ class GuidanceSection(_Strict):
 SENSOR_TYPES = ("gps", "ahrs", "ads", "imu", "vision", "lte", "gps_imu", "ads_imu")
 
 
+NoiseValue = float | str | list[list[float]]
+
+
 class SensorSection(_Strict):
-    """``[sensors.NAME]``: one sensor instance (Tables 1, 4-6). Omitted values come from the catalogue."""
+    """``[sensors.NAME]``: one sensor instance (Tables 1, 4-6). Omitted values come from the
+    sensor catalogue (``urbannav sensors list``).
+
+    ``noise`` / ``filter_noise`` keys: a measured state (``x_N``, ``V_T``; SI units), ``STATE_deg``
+    (degrees), ``horizontal`` / ``vertical`` (GPS/LTE), ``pixel_sigma`` (vision); values: a
+    number, a 3x3 table by [ALT][SL], or a Table A1 survey name. ``availability``: ``"all"``,
+    ``"none"``, ``"alt1"``, ``"alt12"`` or a 3x3 boolean table by [ALT][SL].
+    """
 
     type: str = Field(..., description="sensor type: " + ", ".join(SENSOR_TYPES))
     rate_hz: float | None = Field(None, gt=0)
     delay_s: float | None = Field(None, ge=0)
     phase_s: float = Field(0.0, ge=0)
     enabled: bool = True
-    noise: dict[str, float] = Field(default_factory=dict, description="1-sigma overrides by state")
-    filter_noise: dict[str, float] = Field(
+    noise: dict[str, NoiseValue] = Field(default_factory=dict, description="true 1-sigma overrides")
+    filter_noise: dict[str, NoiseValue] = Field(
         default_factory=dict, description="1-sigma the filter assumes (default: the true one)"
     )
-    availability: dict[str, bool] = Field(
-        default_factory=dict, description="fix available per class, keys 'ALT-a' or 'ALT-a/SL-s'"
+    availability: str | list[list[bool]] | None = Field(
+        None, description="classes with a fix: all | none | alt1 | alt12 | 3x3 table"
     )
+    round_to_steps: bool = False
     mount: Literal["left", "right"] | None = None
     max_range_m: float | None = Field(None, gt=0)
     in_intersection: Literal["drop", "keep"] | None = None
-    camera: dict[str, float] = Field(default_factory=dict, description="vision camera parameters")
-    round_to_steps: bool = False
+    pixel_sigma: float | None = Field(None, gt=0, description="vision: px/frame (Table 4)")
+    focal_length_mm: float | None = Field(None, gt=0)
+    pixel_pitch_um: float | None = Field(None, gt=0)
+    resolution_px: int | None = Field(None, gt=0)
+    frame_rate_hz: float | None = Field(None, gt=0, description="FR of Eq. 6")
 
     @field_validator("type")
     @classmethod
@@ -190,24 +204,29 @@ class SensorSection(_Strict):
             raise ValueError(f"unknown sensor type; known: {', '.join(SENSOR_TYPES)}")
         return v
 
-    @field_validator("noise", "filter_noise", "camera")
+    @field_validator("noise", "filter_noise")
     @classmethod
-    def _positive(cls, v: dict[str, float]) -> dict[str, float]:
+    def _positive(cls, v: dict[str, NoiseValue]) -> dict[str, NoiseValue]:
         for k, x in v.items():
-            if not (math.isfinite(x) and x > 0):
-                raise ValueError(f"'{k}' must be a finite positive number (got {x})")
+            vals = (
+                [x]
+                if isinstance(x, float | int)
+                else ([y for row in x for y in row] if isinstance(x, list) else [])
+            )
+            for y in vals:
+                if not (math.isfinite(y) and y > 0):
+                    raise ValueError(f"'{k}' must be finite and positive (got {y})")
+            if isinstance(x, list) and (len(x) != 3 or any(len(r) != 3 for r in x)):
+                raise ValueError(f"'{k}' table must be 3x3 by [ALT][SL]")
         return v
 
     @field_validator("availability")
     @classmethod
-    def _classes(cls, v: dict[str, bool]) -> dict[str, bool]:
-        for k in v:
-            parts = k.split("/")
-            ok = parts[0] in ("ALT-1", "ALT-2", "ALT-3") and (
-                len(parts) == 1 or (len(parts) == 2 and parts[1] in ("SL-1", "SL-2", "SL-3"))
-            )
-            if not ok:
-                raise ValueError(f"availability key '{k}' must look like 'ALT-3' or 'ALT-3/SL-1'")
+    def _availability(cls, v: str | list[list[bool]] | None) -> str | list[list[bool]] | None:
+        if isinstance(v, str) and v not in ("all", "none", "alt1", "alt12"):
+            raise ValueError("must be 'all', 'none', 'alt1', 'alt12' or a 3x3 table")
+        if isinstance(v, list) and (len(v) != 3 or any(len(r) != 3 for r in v)):
+            raise ValueError("table must be 3x3 by [ALT][SL]")
         return v
 
 

@@ -91,6 +91,10 @@ def test_apply_sets_does_not_mutate():
         ({"sensors": {"g": {"type": "sonar"}}}, "sensors.g.type"),
         ({"sensors": {"v": {"type": "vision"}}}, "sensors.v.mount"),
         ({"sensors": {"g": {"type": "gps", "noise": {"x_N": 0.0}}}}, "sensors.g.noise"),
+        (
+            {"sensors": {"g": {"type": "gps", "availability": "sometimes"}}},
+            "sensors.g.availability",
+        ),
         ({"filter": {"process_noise_diag": [1.0] * 11}}, "filter.process_noise_diag"),
     ],
 )

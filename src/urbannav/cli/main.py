@@ -33,6 +33,15 @@ def _register(app: typer.Typer) -> None:
 
     scenario_cmds.register(app)
     # --- verbs registered by their subpackages (one line each) ---
+    from urbannav.cli import city_cmd
+
+    city_cmd.register(app)
+    from urbannav.cli import trim_cmd
+
+    trim_cmd.register(app)
+    from urbannav.cli import sensors_cmd
+
+    sensors_cmd.register(app)
 
 
 def main(argv: list[str] | None = None) -> None:

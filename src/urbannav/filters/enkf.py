@@ -312,7 +312,7 @@ def clone(state: EnKFState, slot, do=True) -> EnKFState:
 
     The sample cross-covariance of clone and current state is then the current block's.
     """
-    nx, M = block_size(state), n_members(state)
+    nx = block_size(state)
     s0 = jnp.asarray(linalg.block_start(nx, slot), jnp.int32)
     X_new = lax.dynamic_update_slice(state.X, state.X[:nx], (s0, jnp.int32(0)))
     do = jnp.asarray(do, bool)

@@ -83,7 +83,9 @@ def _check(kind, sensors, particles, variant, mode, nx):
                 value=variant,
             )
         if int(particles) < 2:
-            raise InputError("the ENKF needs at least 2 particles", field="particles", value=particles)
+            raise InputError(
+                "the ENKF needs at least 2 particles", field="particles", value=particles
+            )
     names = set()
     for s in sensors:
         f = f"sensors.{s.name}"
@@ -91,13 +93,21 @@ def _check(kind, sensors, particles, variant, mode, nx):
             raise InputError("sensor names must be unique", field=f, value=s.name)
         names.add(s.name)
         if len(s.idx) == 0 or any(not 0 <= int(i) < nx for i in s.idx):
-            raise InputError(f"measured state indices must lie in 0..{nx - 1}", field=f + ".idx", value=s.idx)
+            raise InputError(
+                f"measured state indices must lie in 0..{nx - 1}", field=f + ".idx", value=s.idx
+            )
         if int(s.period_steps) < 1:
-            raise InputError("period must be at least one step", field=f + ".period_steps", value=s.period_steps)
+            raise InputError(
+                "period must be at least one step", field=f + ".period_steps", value=s.period_steps
+            )
         if int(s.phase_steps) < 0:
-            raise InputError("phase must be non-negative", field=f + ".phase_steps", value=s.phase_steps)
+            raise InputError(
+                "phase must be non-negative", field=f + ".phase_steps", value=s.phase_steps
+            )
         if int(s.delay_steps) < 0:
-            raise InputError("delay must be non-negative", field=f + ".delay_steps", value=s.delay_steps)
+            raise InputError(
+                "delay must be non-negative", field=f + ".delay_steps", value=s.delay_steps
+            )
         if mode == "acquisition" and s.delay_steps != 0:
             raise InputError(
                 "mode 'acquisition' fuses at acquisition: pass delay_steps = 0",
@@ -156,11 +166,11 @@ def make_filter(
             return ekf.init(x0, P0, total)
         return enkf.init(key, x0, P0, M, total)
 
-    def _fuse(fs, z, sigma, valid, key, slot):
+    def _fuse(fs, z, sigma, valid, key, slot, idx):
         if kind == "ekf":
-            return ekf.update(fs, z, sensor_idx, sigma, valid, slot=slot)
+            return ekf.update(fs, z, idx, sigma, valid, slot=slot)
         return enkf.analysis(
-            fs, z, sensor_idx, sigma, valid, key, slot=slot, variant=variant, inflation=inflation
+            fs, z, idx, sigma, valid, key, slot=slot, variant=variant, inflation=inflation
         )
 
     def step(fstate, u, k, arrivals, key):
@@ -176,7 +186,7 @@ def make_filter(
         nis_all = []
         for i, s in enumerate(sensors):
             z, sigma, valid = arrivals[i]
-            nonlocal_idx = tuple(int(j) for j in s.idx)
+            idx_i = tuple(int(j) for j in s.idx)
             c = per[i]
             delay = s.delay_steps if mode != "acquisition" else 0
             due = delayed.is_arrival(k, s.period_steps, s.phase_steps, delay)
@@ -185,10 +195,10 @@ def make_filter(
             else:
                 slot = None
 
-            def fuse(fs, z=z, sigma=sigma, valid=valid, kk=keys[1 + i], slot=slot, idx=nonlocal_idx):
-                nonlocal sensor_idx
-                sensor_idx = idx
-                out, inf = _fuse(fs, z, sigma, valid, kk, slot)
+            def fuse(fs, z=z, sigma=sigma, valid=valid, kk=keys[1 + i], slot=slot, idx=idx_i):
+                if slot is not None:  # a slot never filled (acquired before the start) is skipped
+                    valid = jnp.logical_and(valid, fs.occupied[slot])
+                out, inf = _fuse(fs, z, sigma, valid, kk, slot, idx)
                 if slot is not None:
                     out = mod.release(out, slot)
                 return out, inf.nis.astype(dtype)
@@ -198,7 +208,9 @@ def make_filter(
             if c > 0:
                 acq = delayed.is_acquisition(k, s.period_steps, s.phase_steps)
                 slot_a = offsets[i] + delayed.slot_of(k, s.period_steps, s.phase_steps, c)
-                fstate = lax.cond(acq, lambda fs, sa=slot_a: mod.clone(fs, sa), lambda fs: fs, fstate)
+                fstate = lax.cond(
+                    acq, lambda fs, sa=slot_a: mod.clone(fs, sa), lambda fs: fs, fstate
+                )
         if kind == "ekf":
             xm, P = ekf.mean_cov(fstate)
             sd = jnp.sqrt(jnp.clip(jnp.diag(P), 0))
@@ -206,8 +218,6 @@ def make_filter(
             xm, sd = enkf.mean_std(fstate)
         nis_vec = jnp.stack(nis_all) if nis_all else jnp.zeros((0,), dtype)
         return fstate, FilterInfo(xm, sd, nis_vec)
-
-    sensor_idx: tuple[int, ...] = ()
 
     def mean(fstate):
         if kind == "ekf":

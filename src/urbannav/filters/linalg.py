@@ -70,7 +70,9 @@ def place_columns(H: jnp.ndarray, n: int, start) -> jnp.ndarray:
     full = jnp.zeros((m, n), dtype=H.dtype)
     if isinstance(start, int):
         return full.at[:, start : start + H.shape[1]].set(H)
-    return lax.dynamic_update_slice(full, H, (jnp.zeros((), jnp.int32), jnp.asarray(start, jnp.int32)))
+    return lax.dynamic_update_slice(
+        full, H, (jnp.zeros((), jnp.int32), jnp.asarray(start, jnp.int32))
+    )
 
 
 def selection_matrix(idx: tuple[int, ...], nx: int, dtype) -> jnp.ndarray:

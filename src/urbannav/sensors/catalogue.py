@@ -54,13 +54,15 @@ SL_LABELS = ("SL-1", "SL-2", "SL-3")
 
 @dataclass(frozen=True)
 class Camera:
-    """Optical-flow camera of Eqs. 5-6 (PX4FLOW figures, Sec. IV.B)."""
+    """Optical-flow camera of Eqs. 5-6 (PX4FLOW figures, Sec. IV.B).
+
+    The frame rate FR of Eq. 6 is not a catalogue value: it defaults to the instance's rate.
+    """
 
     pixel_sigma: float  #: sigma_OF_pixels, px/frame
     focal_length_mm: float  #: f
     pixel_pitch_um: float  #: width of one pixel
     resolution_px: int  #: HR, horizontal resolution
-    frame_rate_hz: float  #: FR, frames per second
     max_range_m: float  #: no flow when the wall is farther
     in_intersection: str  #: "keep" | "drop"
 
@@ -138,7 +140,6 @@ def camera() -> Camera:
         focal_length_mm=float(c["focal_length_mm"]),
         pixel_pitch_um=float(c["pixel_pitch_um"]),
         resolution_px=int(c["resolution_px"]),
-        frame_rate_hz=float(c["frame_rate_hz"]),
         max_range_m=float(c["max_range_m"]),
         in_intersection=str(c["in_intersection"]),
     )
@@ -204,8 +205,7 @@ def survey_value(name: str, state: str) -> float:
     entry = entries[name]
     if state not in entry.values:
         raise InputError(
-            f"survey value {name} gives no sigma for {state} "
-            f"(it has {', '.join(entry.values)})",
+            f"survey value {name} gives no sigma for {state} (it has {', '.join(entry.values)})",
             field="noise",
             value=name,
         )

@@ -1,0 +1,29 @@
+"""Sensors of the paper (Sec. II.B, III.D; Tables 1, 4, 5, 6, A1).
+
+* ``catalogue``: the published values as data (``catalogue.toml``).
+* ``suite``: ``SensorConfig`` -> ``build_suite(configs, dt_s) -> Suite`` of static instances.
+* ``schedule``: integer-clock ``Schedule`` and the jit-safe ``is_acquisition`` / ``is_arrival``.
+* ``models``: ``Env``, ``measure`` (Eq. 4), ``filter_sigma``, optical-flow sigma (Eqs. 5-6).
+* ``noise``: one PRNG stream per sensor instance, keyed by its name.
+"""
+
+from urbannav.sensors.models import Env, Measurement, filter_sigma, make_env, measure, measure_at
+from urbannav.sensors.schedule import Schedule, is_acquisition, is_arrival
+from urbannav.sensors.suite import SensorConfig, SensorInstance, Suite, build_suite, paper_suite
+
+__all__ = [
+    "Env",
+    "Measurement",
+    "Schedule",
+    "SensorConfig",
+    "SensorInstance",
+    "Suite",
+    "build_suite",
+    "filter_sigma",
+    "is_acquisition",
+    "is_arrival",
+    "make_env",
+    "measure",
+    "measure_at",
+    "paper_suite",
+]

@@ -1,0 +1,64 @@
+"""Monte Carlo records -> a labelled xarray Dataset (dims ``run``, ``time``, ``state``, ``sensor``)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from urbannav.config import dump_scenario
+from urbannav.results import metrics
+from urbannav.results.store import provenance
+from urbannav.sim.model import Model
+from urbannav.states import STATE_NAMES
+
+
+def to_dataset(rec: dict[str, np.ndarray], model: Model, *, seed: int) -> xr.Dataset:
+    """Raw per-run records plus derived metrics (RMS error against time, final RMS, NEES)."""
+    n_rec = rec["truth"].shape[1]
+    time = np.arange(n_rec) * model.record_every * model.dt_s
+    sensors = [inst.name for inst in model.suite]
+    err = metrics.estimation_error(rec["truth"], rec["estimate"])
+    rms = metrics.rms_over_runs(err)
+    runs = rec["truth"].shape[0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        nis_mean = rec["nis_sum"] / np.where(rec["nis_count"] > 0, rec["nis_count"], np.nan)
+    ds = xr.Dataset(
+        {
+            "truth": (("run", "time", "state"), rec["truth"]),
+            "estimate": (("run", "time", "state"), rec["estimate"]),
+            "std": (("run", "time", "state"), rec["std"]),
+            "nees": (("run", "time"), rec["nees"]),
+            "alt_class": (("run", "time"), rec["alt_class"].astype(np.int32)),
+            "sl_class": (("run", "time"), rec["sl_class"].astype(np.int32)),
+            "available": (("run", "time", "sensor"), rec["available"].astype(bool)),
+            "nis_mean": (("run", "sensor"), nis_mean),
+            "nis_count": (("run", "sensor"), rec["nis_count"].astype(np.int32)),
+            "rms_error": (("time", "state"), rms),
+            "rms_final": (("state",), rms[-1]),
+            "sigma_rms": (("time", "state"), metrics.mean_sigma(rec["std"])),
+            "nees_mean": (("time",), np.mean(rec["nees"], axis=0)),
+        },
+        coords={
+            "run": np.arange(runs),
+            "time": time,
+            "state": list(STATE_NAMES),
+            "sensor": sensors,
+        },
+    )
+    s = model.scenario
+    attrs: dict[str, Any] = {
+        "scenario_toml": dump_scenario(s),
+        "scenario_name": s.name,
+        "seed": int(seed),
+        "filter_kind": s.filter.kind,
+        "filter_mode": model.mode,
+        "particles": int(s.filter.particles) if s.filter.kind == "enkf" else 0,
+        "dt_s": model.dt_s,
+        "dtype": np.dtype(model.dtype).name,
+        "nees_band_95": list(metrics.nees_band(runs)),
+    }
+    attrs.update(provenance())
+    ds.attrs = attrs
+    return ds

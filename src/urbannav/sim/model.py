@@ -1,0 +1,203 @@
+"""Set-up of one closed-loop study: from a validated :class:`Scenario` to arrays and static plans.
+
+NumPy/SciPy are allowed here (trim, Riccati, city geometry); everything returned is either a
+static Python description (sensor schedules, filter layout) or an array pytree that the jitted
+closed loop takes as an argument (so that scenarios with the same shapes share one compiled
+program).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+from urbannav.config import Scenario
+from urbannav.errors import InputError
+from urbannav.filters.fusion import Filter, FusedSensor, make_filter
+from urbannav.states import N_STATES
+
+
+class Arrays(NamedTuple):
+    """Array inputs of the closed loop (a pytree; leading dims are static shapes).
+
+    x_cmd (n, 12), u_ff (n, 4), K (n, 4, 12): guidance plan per step (Eq. 3);
+    x0 (12,) initial true state, P0 (12, 12) initial covariance (Table 8);
+    Q (12, 12) filter process noise (Sec. IV.C); Q_truth (12,) truth process-noise variances
+    (zero unless ``vehicle.truth_process_noise``); params: aircraft parameter pytree; city: city
+    pytree.
+    """
+
+    x_cmd: Any
+    u_ff: Any
+    K: Any
+    x0: Any
+    P0: Any
+    Q: Any
+    Q_truth: Any
+    params: Any
+    city: Any
+
+
+class Model(NamedTuple):
+    """Static description of one closed loop plus its array inputs."""
+
+    scenario: Scenario
+    arrays: Arrays
+    suite: tuple  #: sensor instances (urbannav.sensors.suite.SensorInstance), canonical order
+    schedules: tuple  #: per instance, Schedule as used by the engine (delay 0 in 'acquisition')
+    filt: Filter
+    mode: str  #: 'clone' | 'acquisition' | 'naive'
+    n_steps: int
+    dt_s: float
+    record_every: int
+    dtype: Any
+
+
+def filter_mode(delay_compensation: bool | str) -> str:
+    """``[filter] delay_compensation`` -> fusion mode (Sec. III.E; Tables 9-10 columns)."""
+    if delay_compensation == "naive":
+        return "naive"
+    return "clone" if delay_compensation else "acquisition"
+
+
+def city_spec(scenario: Scenario) -> dict[str, Any]:
+    """The ``[city]`` section in the flat form of :func:`urbannav.city.build.city_from_spec`."""
+    c = scenario.city
+    if c.preset is not None:
+        return {"preset": c.preset}
+    if c.generator is not None:
+        spec: dict[str, Any] = {"generator": c.generator, **c.params}
+        if c.generator != "open":
+            spec.setdefault("seed", c.seed)
+        return spec
+    return {
+        "loader": c.loader,
+        "path": c.path,
+        "storey_height_m": c.storey_height_m,
+        "default_height_m": c.default_height_m,
+        **c.params,
+    }
+
+
+def build_city(scenario: Scenario, base_dir: str | None = None):
+    """The scenario's city (Sec. III.B) as the city subpackage's pytree."""
+    from urbannav.city.build import city_from_spec
+
+    return city_from_spec(city_spec(scenario), base_dir=base_dir)
+
+
+def build_suite(scenario: Scenario):
+    """Sensor instances of the scenario (Tables 1, 4-6), disabled ones dropped."""
+    from urbannav.sensors.suite import SensorConfig
+    from urbannav.sensors.suite import build_suite as _build
+
+    configs = []
+    for name, s in scenario.sensors.items():
+        kw = s.model_dump(exclude_none=True)
+        configs.append(SensorConfig(name=name, **kw))
+    return _build(configs, scenario.montecarlo.dt_s)
+
+
+def build_guidance(scenario: Scenario, params):
+    """Guidance plan (commanded state, feed-forward input, gains per step)."""
+    from urbannav.vehicle import guidance
+
+    g = scenario.guidance
+    return guidance.plan(
+        g.profile,
+        params=params,
+        n_steps=scenario.n_steps + 1,
+        dt_s=scenario.montecarlo.dt_s,
+        alt_m=g.alt_m,
+        airspeed_mps=g.airspeed_mps,
+        east_m=g.east_m,
+        heading_rad=math.radians(g.heading_deg),
+        x_north0_m=scenario.vehicle.initial_state.x_N,
+        amplitude_m=g.amplitude_m,
+        wavelength_m=g.wavelength_m,
+        start=g.start,
+        rho_bar=g.rho_bar,
+    )
+
+
+def process_noise(scenario: Scenario) -> np.ndarray:
+    """Q (12, 12): ``process_noise * I_12`` (Sec. IV.C) or the given diagonal."""
+    f = scenario.filter
+    diag = np.asarray(f.process_noise_diag or [f.process_noise] * N_STATES, dtype=float)
+    return np.diag(diag)
+
+
+def build_model(scenario: Scenario, *, dtype: Any = None) -> Model:
+    """Everything the closed loop needs, from a validated scenario."""
+    from urbannav.vehicle import integrate
+    from urbannav.vehicle.dynamics import derivatives
+    from urbannav.vehicle.params import aircraft
+
+    mc = scenario.montecarlo
+    if dtype is None:
+        dtype = jnp.float64 if mc.precision == "float64" else jnp.float32
+    n_steps = scenario.n_steps
+    rec = scenario.output.record_every_steps
+    if n_steps % rec:
+        raise InputError(
+            f"must divide the number of steps ({n_steps})",
+            field="output.record_every_steps",
+            value=rec,
+        )
+    params = aircraft(scenario.vehicle.params, **scenario.vehicle.overrides)
+    city = build_city(scenario)
+    plan = build_guidance(scenario, params)
+    suite = build_suite(scenario)
+    mode = filter_mode(scenario.filter.delay_compensation)
+    schedules = []
+    fused = []
+    for inst in suite:
+        sch = inst.schedule
+        if mode == "acquisition":
+            sch = type(sch)(sch.period_steps, sch.phase_steps, 0)
+        schedules.append(sch)
+        fused.append(
+            FusedSensor(inst.name, tuple(inst.idx), sch.period_steps, sch.phase_steps, sch.delay_steps)
+        )
+    x0 = np.asarray(scenario.vehicle.initial_state.as_list(scenario.guidance.alt_m), float)
+    sig0 = np.asarray(scenario.vehicle.initial_sigma.as_list(), float)
+    P0 = np.diag(sig0**2)
+    Q = process_noise(scenario)
+    Q_truth = np.diag(Q) if scenario.vehicle.truth_process_noise else np.zeros(N_STATES)
+    dt = mc.dt_s
+
+    def step_fn(x, u, _p=params):
+        return integrate.rk4_step(derivatives, x, u, dt, _p)
+
+    f = scenario.filter
+    filt = make_filter(
+        f.kind,
+        step_fn=step_fn,
+        Q=jnp.asarray(Q, dtype),
+        sensors=tuple(fused),
+        particles=f.particles,
+        variant=f.enkf_variant,
+        mode=mode,
+        inflation=f.inflation,
+    )
+
+    def cast(a):
+        return jnp.asarray(a, dtype)
+
+    import jax
+
+    arrays = Arrays(
+        x_cmd=cast(plan.x_cmd),
+        u_ff=cast(plan.u_ff),
+        K=cast(plan.K),
+        x0=cast(x0),
+        P0=cast(P0),
+        Q=cast(Q),
+        Q_truth=cast(Q_truth),
+        params=jax.tree_util.tree_map(cast, params),
+        city=city,
+    )
+    return Model(scenario, arrays, tuple(suite), tuple(schedules), filt, mode, n_steps, dt, rec, dtype)

@@ -1,0 +1,213 @@
+"""Nonlinear 12-state fixed-wing equations of motion in wind-axis form (Sec. III.C, Eqs. 1-2).
+
+State ``x`` (12,) in ``urbannav.states`` order ``[x_N, x_E, h, V_T, alpha, beta, phi, theta,
+psi, p, q, r]``; input ``u`` (4,) ``[delta_a, delta_e, delta_r, F_T]`` (rad, rad, rad, N).
+V_T, alpha, beta are air-relative. Forces and moments follow Beard & McLain (2012) ch. 3-4:
+
+Body air-relative velocity ``u_r = V ca cb, v_r = V sb, w_r = V sa cb``; dynamic pressure
+``qbar = rho V^2 S / 2``; the rate terms ``qbar S c CLq c q / (2V)`` are written
+``(rho S c / 4) CLq c V q`` (no division by V).
+
+* lift / drag (stability axes): ``L = qbar [CL(alpha) + CLde de] + (rho S c/4) CLq c V q``,
+  ``CL(alpha) = (1 - s) (CL0 + CLa alpha) + s 2 sign(alpha) sa^2 ca``, with the stall blend
+  ``s = 1 - sigmoid(M (alpha0 - alpha)) sigmoid(M (alpha0 + alpha))`` (algebraically equal to
+  B&M Eq. 4.10, but overflow-free in float32); ``D = qbar [CD0 + CDa alpha + CDde de] + ...``.
+* body forces per unit mass: ``ax = (L sa - D ca + F_T)/m - g st``,
+  ``ay = Y/m + g ct sphi``, ``az = (-L ca - D sa)/m + g ct cphi``.
+* ``du = r v - q w + ax``, ``dv = p w - r u + ay``, ``dw = q u - p v + az``; then
+  ``dV = ca cb du + sb dv + sa cb dw``, ``dalpha = (ca dw - sa du) / (V cb)``,
+  ``dbeta = (cb dv - sb (ca du + sa dw)) / V``.
+* Euler kinematics ``dphi = p + (q sphi + r cphi) tan theta``, ``dtheta = q cphi - r sphi``,
+  ``dpsi = (q sphi + r cphi) / cos theta``.
+* moments with the Gamma_1..8 inertia constants of B&M Eq. 3.13.
+* position: NED velocity = R(phi, theta, psi) [u_r, v_r, w_r] + wind_ned; ``dh = -d_down``.
+
+Wind (north, east, down, m/s) is taken as steady over a step: with V_T air-relative, a steady
+uniform wind changes only the ground-track kinematics (the air-relative force equations are
+the same), so it enters through the position rates only.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from urbannav.vehicle.params import AircraftParams
+
+
+def inertia_constants(params: AircraftParams) -> tuple:
+    """Beard & McLain Eq. 3.13: ``(G1, ..., G8)`` from Jx, Jy, Jz, Jxz (scalars)."""
+    jx, jy, jz, jxz = params.Jx_kgm2, params.Jy_kgm2, params.Jz_kgm2, params.Jxz_kgm2
+    gam = jx * jz - jxz * jxz
+    g1 = jxz * (jx - jy + jz) / gam
+    g2 = (jz * (jz - jy) + jxz * jxz) / gam
+    g3 = jz / gam
+    g4 = jxz / gam
+    g5 = (jz - jx) / jy
+    g6 = jxz / jy
+    g7 = ((jx - jy) * jx + jxz * jxz) / gam
+    g8 = jx / gam
+    return g1, g2, g3, g4, g5, g6, g7, g8
+
+
+def _cl_static(alpha, sa, ca, params):
+    blend = 1.0 - jax.nn.sigmoid(params.M_stall * (params.alpha0_rad - alpha)) * jax.nn.sigmoid(
+        params.M_stall * (params.alpha0_rad + alpha)
+    )
+    linear = params.CL0 + params.CL_alpha * alpha
+    plate = 2.0 * jnp.sign(alpha) * sa * sa * ca
+    return (1.0 - blend) * linear + blend * plate
+
+
+def lift_coefficient(alpha, params: AircraftParams):
+    """Static lift coefficient CL(alpha) with stall blending (B&M Eq. 4.9-4.10), any shape."""
+    alpha = jnp.asarray(alpha)
+    return _cl_static(alpha, jnp.sin(alpha), jnp.cos(alpha), params)
+
+
+def derivatives(x, u, params: AircraftParams, wind_ned=None):
+    """State derivative ``x_dot = f(x, u)`` for one state ``x`` (12,) and input ``u`` (4,).
+
+    Written component-wise (``x[i]`` then ``jnp.stack``) so that ``jax.vmap`` over any axis of a
+    batch works, e.g. ``vmap(derivatives, in_axes=(1, None, None), out_axes=1)`` on (12, M).
+    ``wind_ned``: optional (3,) steady wind (north, east, down) in m/s; None means still air.
+    Output has the dtype of ``x`` (parameters are cast to it).
+    """
+    x = jnp.asarray(x)
+    dt = x.dtype if jnp.issubdtype(x.dtype, jnp.floating) else jnp.result_type(float)
+    x = x.astype(dt)
+    u = jnp.asarray(u, dt)
+    P = jax.tree.map(lambda v: jnp.asarray(v, dt), params)
+
+    V = x[3]
+    alpha = x[4]
+    beta = x[5]
+    phi = x[6]
+    theta = x[7]
+    psi = x[8]
+    p = x[9]
+    q = x[10]
+    r = x[11]
+    da = u[0]
+    de = u[1]
+    dr = u[2]
+    ft = u[3]
+
+    sa, ca = jnp.sin(alpha), jnp.cos(alpha)
+    sb, cb = jnp.sin(beta), jnp.cos(beta)
+    sphi, cphi = jnp.sin(phi), jnp.cos(phi)
+    sth, cth = jnp.sin(theta), jnp.cos(theta)
+    spsi, cpsi = jnp.sin(psi), jnp.cos(psi)
+    inv_v = 1.0 / V
+    inv_cth = 1.0 / cth
+
+    # scalar groups (unbatched under vmap over x)
+    inv_m = 1.0 / P.mass_kg
+    half_rho_s = 0.5 * P.rho_kgm3 * P.S_m2
+    k_c = 0.25 * P.rho_kgm3 * P.S_m2 * P.c_m  # rate terms: k_c * C_q * c * V * q
+    k_b = 0.25 * P.rho_kgm3 * P.S_m2 * P.b_m
+    g1, g2, g3, g4, g5, g6, g7, g8 = inertia_constants(P)
+
+    qbar = half_rho_s * V * V
+    vq_c = k_c * P.c_m * V * q
+    vp_b = k_b * P.b_m * V * p
+    vr_b = k_b * P.b_m * V * r
+
+    cl_static = _cl_static(alpha, sa, ca, P)
+    lift = qbar * (cl_static + P.CL_delta_e * de) + P.CL_q * vq_c
+    drag = qbar * (P.CD0 + P.CD_alpha * alpha + P.CD_delta_e * de) + P.CD_q * vq_c
+    side = (
+        qbar * (P.CY0 + P.CY_beta * beta + P.CY_delta_a * da + P.CY_delta_r * dr)
+        + P.CY_p * vp_b
+        + P.CY_r * vr_b
+    )
+
+    # body air-relative velocity
+    ucb = V * cb
+    ub = ucb * ca
+    vb = V * sb
+    wb = ucb * sa
+
+    # accelerations (per unit mass)
+    gct = P.g_mps2 * cth
+    ax = (lift * sa - drag * ca + ft) * inv_m - P.g_mps2 * sth
+    ay = side * inv_m + gct * sphi
+    az = (-lift * ca - drag * sa) * inv_m + gct * cphi
+    du = r * vb - q * wb + ax
+    dv = p * wb - r * ub + ay
+    dw = q * ub - p * vb + az
+
+    ca_du_sa_dw = ca * du + sa * dw
+    v_dot = cb * ca_du_sa_dw + sb * dv
+    alpha_dot = (ca * dw - sa * du) * inv_v / cb
+    beta_dot = (cb * dv - sb * ca_du_sa_dw) * inv_v
+
+    # moments
+    qbar_s_b = qbar * P.b_m
+    ell = qbar_s_b * (P.Cl0 + P.Cl_beta * beta + P.Cl_delta_a * da + P.Cl_delta_r * dr) + P.b_m * (
+        P.Cl_p * vp_b + P.Cl_r * vr_b
+    )
+    mom = qbar * P.c_m * (P.Cm0 + P.Cm_alpha * alpha + P.Cm_delta_e * de) + P.c_m * (P.Cm_q * vq_c)
+    enn = qbar_s_b * (P.Cn0 + P.Cn_beta * beta + P.Cn_delta_a * da + P.Cn_delta_r * dr) + P.b_m * (
+        P.Cn_p * vp_b + P.Cn_r * vr_b
+    )
+
+    pq = p * q
+    qr = q * r
+    p_dot = g1 * pq - g2 * qr + g3 * ell + g4 * enn
+    q_dot = g5 * p * r - g6 * (p * p - r * r) + mom / P.Jy_kgm2
+    r_dot = g7 * pq - g1 * qr + g4 * ell + g8 * enn
+
+    # Euler kinematics
+    qs_rc = q * sphi + r * cphi
+    phi_dot = p + qs_rc * sth * inv_cth
+    theta_dot = q * cphi - r * sphi
+    psi_dot = qs_rc * inv_cth
+
+    # navigation: R(phi, theta, psi) [ub, vb, wb]
+    # body -> level frame (after roll and pitch): forward f, right e, down d
+    v_c = vb * cphi - wb * sphi  # horizontal-right component after roll
+    w_c = vb * sphi + wb * cphi  # down component after roll (before pitch)
+    fwd = ub * cth + w_c * sth
+    down = -ub * sth + w_c * cth
+    n_dot = fwd * cpsi - v_c * spsi
+    e_dot = fwd * spsi + v_c * cpsi
+    if wind_ned is not None:
+        w = jnp.asarray(wind_ned, dt)
+        n_dot = n_dot + w[0]
+        e_dot = e_dot + w[1]
+        down = down + w[2]
+    h_dot = -down
+
+    return jnp.stack(
+        [
+            n_dot,
+            e_dot,
+            h_dot,
+            v_dot,
+            alpha_dot,
+            beta_dot,
+            phi_dot,
+            theta_dot,
+            psi_dot,
+            p_dot,
+            q_dot,
+            r_dot,
+        ]
+    )
+
+
+def input_limits(params: AircraftParams):
+    """Lower and upper input bounds, each (4,) in ``INPUT_NAMES`` order (Python floats)."""
+    lo = (-params.delta_a_max_rad, -params.delta_e_max_rad, -params.delta_r_max_rad)
+    hi = (params.delta_a_max_rad, params.delta_e_max_rad, params.delta_r_max_rad)
+    return lo + (params.thrust_min_n,), hi + (params.thrust_max_n,)
+
+
+def saturate(u, params: AircraftParams):
+    """Clip ``u`` (..., 4) to the surface limits (+/- rad) and the thrust range (N)."""
+    u = jnp.asarray(u)
+    lo, hi = input_limits(params)
+    lo = jnp.stack([jnp.asarray(v, u.dtype) for v in lo])
+    hi = jnp.stack([jnp.asarray(v, u.dtype) for v in hi])
+    return jnp.clip(u, lo, hi)
