@@ -164,3 +164,23 @@ def test_saturate(ac):
             [-ac.delta_a_max_rad, 0.2, -ac.delta_r_max_rad, ac.thrust_min_n],
         ],
     )
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_sincos_matches_numpy_to_an_ulp(dtype):
+    x = np.concatenate(
+        [
+            np.linspace(-10.0, 10.0, 20001),
+            np.random.default_rng(0).uniform(-1e3, 1e3, 20000),
+            [0.0, -0.0, np.pi / 2, -np.pi, 1e-30, 1e3 * np.pi],
+        ]
+    ).astype(dtype)
+    s, c = dynamics.sincos(jnp.asarray(x))
+    assert s.dtype == c.dtype == dtype
+    eps = np.finfo(dtype).eps
+    x64 = x.astype(np.float64)
+    np.testing.assert_allclose(np.asarray(s, np.float64), np.sin(x64), rtol=0, atol=eps)
+    np.testing.assert_allclose(np.asarray(c, np.float64), np.cos(x64), rtol=0, atol=eps)
+    assert np.asarray(s)[np.nonzero(x == 1e-30)[0][0]] == dtype(1e-30)
+    s_bad, c_bad = dynamics.sincos(jnp.asarray([np.nan, np.inf, -np.inf], dtype))
+    assert np.all(np.isnan(np.asarray(s_bad))) and np.all(np.isnan(np.asarray(c_bad)))

@@ -42,6 +42,12 @@ def _register(app: typer.Typer) -> None:
     from urbannav.cli import sensors_cmd
 
     sensors_cmd.register(app)
+    from urbannav.cli import run_cmd
+
+    run_cmd.register(app)
+    from urbannav.cli import reproduce_cmd
+
+    reproduce_cmd.register(app)
 
 
 def main(argv: list[str] | None = None) -> None:

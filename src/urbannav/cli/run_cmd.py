@@ -37,6 +37,18 @@ def register(app: typer.Typer) -> None:
         if seed is not None:
             sets.append(f"montecarlo.seed={seed}")
         s = load_scenario(scenario, sets)
+        from urbannav.results.store import check_writable
+        from urbannav.sim.api import partial_dir_for
+
+        check_writable(out, overwrite=overwrite)
+        if partial_dir_for(out).exists() and not (resume or overwrite):
+            from urbannav.errors import InputError
+
+            raise InputError(
+                "an interrupted run is here; pass --resume to finish it or --overwrite",
+                field="-o",
+                value=str(out),
+            )
         console = Console(stderr=True)
         with Progress(
             TextColumn("[bold]{task.description}"),

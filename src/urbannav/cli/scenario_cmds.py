@@ -26,8 +26,16 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Check scenario files against the schema; exit 2 at the first bad one."""
         console = Console(soft_wrap=True)
+        from urbannav.errors import InputError
+        from urbannav.sim.model import check_scenario
+
         for f in files:
             s = load_scenario(f, set_ or [])
+            try:
+                check_scenario(s, base_dir=str(f.parent))
+            except InputError as err:
+                err.file = err.file or str(f)
+                raise
             if not quiet:
                 kinds = ", ".join(f"{n}:{v.type}" for n, v in s.sensors.items() if v.enabled)
                 console.print(

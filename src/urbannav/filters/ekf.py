@@ -140,21 +140,31 @@ def update(
     idx, H, noise = _split_obs(idx, R, H, sigma)
     x, P = state.x, state.P
     dtype = x.dtype
-    n = x.shape[0]
-    Ha = measurement_matrix(state, idx=idx, H=H, slot=slot)
+    nx = block_size(state)
+    if H is None:
+        if idx is None:
+            raise ValueError("give idx (tuple of state indices) or H (m, nx)")
+        H = linalg.selection_matrix(tuple(int(i) for i in idx), nx, dtype)
+    H = jnp.asarray(H, dtype)
+    s0 = jnp.asarray(linalg.block_start(nx, slot), jnp.int32)
     Rm = linalg.noise_cov(jnp.asarray(noise, dtype))
     valid = jnp.asarray(valid, bool)
     z = jnp.asarray(z, dtype)
-    zhat = Ha @ x
+    # H_a = [0 .. H .. 0] acts on the block at s0: H_a x = H x_b, P H_a^T = P[:, b] H^T.
+    zhat = H @ jax.lax.dynamic_slice(x, (s0,), (nx,))
     # Invalid measurements may carry NaN; replace them so no NaN is ever computed.
     z = jnp.where(valid, z, zhat)
     Rm = jnp.where(valid, Rm, jnp.eye(Rm.shape[0], dtype=dtype))
     nu = z - zhat
-    PHt = P @ Ha.T
-    S = linalg.symmetrise(Ha @ PHt + Rm)
+    PHt = jax.lax.dynamic_slice(P, (jnp.int32(0), s0), (P.shape[0], nx)) @ H.T  # (n, m)
+    S = linalg.symmetrise(
+        jax.lax.dynamic_slice(PHt, (s0, jnp.int32(0)), (nx, H.shape[0])).T @ H.T + Rm
+    )
     K = linalg.chol_solve_right(PHt, S)
-    IKH = jnp.eye(n, dtype=dtype) - K @ Ha
-    P_new = linalg.symmetrise(IKH @ P @ IKH.T + K @ Rm @ K.T)
+    # Joseph form (I - K H_a) P (I - K H_a)^T + K R K^T, expanded with P H_a^T = PHt and
+    # H_a P H_a^T + R = S: P - K PHt^T - PHt K^T + K S K^T  (O(n^2 m) instead of O(n^3)).
+    KS = K @ S
+    P_new = linalg.symmetrise(P - K @ PHt.T - PHt @ K.T + KS @ K.T)
     x_new = x + K @ nu
     nis = linalg.quad_inv(nu, S)
     nan = jnp.asarray(jnp.nan, dtype)
@@ -176,14 +186,13 @@ def clone(state: EKFState, slot, do=True) -> EKFState:
     ``do``: bool (static or traced), applied as a mask.
     """
     nx = block_size(state)
-    n = state.x.shape[0]
-    s0 = linalg.block_start(nx, slot)
-    # J (n, n): identity except that rows of the slot copy rows of the current block.
-    Jrows = jnp.eye(n, dtype=state.x.dtype)
-    sel = linalg.place_columns(jnp.eye(nx, dtype=state.x.dtype), n, 0)  # (nx, n) picks current
-    Jrows = jax.lax.dynamic_update_slice(Jrows, sel, (jnp.asarray(s0, jnp.int32), jnp.int32(0)))
-    x_new = Jrows @ state.x
-    P_new = linalg.symmetrise(Jrows @ state.P @ Jrows.T)
+    s0 = jnp.asarray(linalg.block_start(nx, slot), jnp.int32)
+    zero = jnp.int32(0)
+    x_new = jax.lax.dynamic_update_slice(state.x, state.x[:nx], (s0,))
+    # rows of the slot <- rows of the current block; then columns likewise (which also sets
+    # the slot's own block to P_cc).
+    P_new = jax.lax.dynamic_update_slice(state.P, state.P[:nx, :], (s0, zero))
+    P_new = jax.lax.dynamic_update_slice(P_new, P_new[:, :nx], (zero, s0))
     do = jnp.asarray(do, bool)
     occ = state.occupied.at[slot].set(True)
     return EKFState(

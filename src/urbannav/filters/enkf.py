@@ -25,16 +25,94 @@ Every analysis is masked by ``valid`` (unchanged ensemble, NaN innovation/NIS wh
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 
 from urbannav.filters import linalg
 
 VARIANTS = ("paper", "exact-r", "sqrt")
+
+
+def _threefry_key_data(key):
+    """``(2,)`` uint32 words of a threefry key (typed or raw), or None for another PRNG."""
+    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
+        if str(jax.random.key_impl(key)) != "threefry2x32":
+            return None
+        return jax.random.key_data(key)
+    if key.dtype == jnp.uint32 and key.shape == (2,):
+        if jax.config.jax_default_prng_impl != "threefry2x32":
+            return None
+        return key
+    return None
+
+
+_THREEFRY_ROTATIONS = ((13, 15, 26, 6), (17, 29, 16, 24))
+
+
+def _rotl(v, r: int):
+    return (v << np.uint32(r)) | (v >> np.uint32(32 - r))
+
+
+def threefry_words(kd, n: int) -> jnp.ndarray:
+    """``threefry_2x32(kd, 0, 1, ..., n - 1)``: ``n`` uint32 words, bit for bit.
+
+    Threefry-2x32 with 20 rounds (Salmon et al. 2011) written with plain integer ops, so that XLA
+    fuses it (and the float transform after it) into its consumers; JAX's own lowering on CPU is
+    a rolled while loop (five iterations, state copies) per call. Block ``j`` encrypts the
+    counter pair ``(j, j + h)``, ``h = ceil(n / 2)``; its two words are output words ``j`` and
+    ``j + h`` (for odd ``n`` the last pair is ``(h - 1, 0)``), as in
+    ``jax.extend.random.threefry_2x32``.
+    """
+    h = -(-n // 2)
+    k0, k1 = kd[0], kd[1]
+    ks = (k0, k1, k0 ^ k1 ^ np.uint32(0x1BD11BDA))
+    x0 = lax.iota(jnp.uint32, h)
+    x1 = x0 + np.uint32(h)
+    if n % 2:  # JAX pads an odd count with a zero counter
+        x1 = jnp.where(x1 == np.uint32(n), np.uint32(0), x1)
+    x0 = x0 + ks[0]
+    x1 = x1 + ks[1]
+    for i in range(5):
+        for r in _THREEFRY_ROTATIONS[i % 2]:
+            x0 = x0 + x1
+            x1 = x0 ^ _rotl(x1, r)
+        x0 = x0 + ks[(i + 1) % 3]
+        x1 = x1 + ks[(i + 2) % 3] + np.uint32(i + 1)
+    return jnp.concatenate([x0, x1])[:n]
+
+
+def standard_normal(key, shape: tuple[int, ...], dtype) -> jnp.ndarray:
+    """``N(0, 1)`` draws of ``shape`` and float ``dtype``; the ENKF's only source of noise.
+
+    Same transform as ``jax.random.normal`` (``sqrt(2) erfinv(u)``, ``u`` uniform on
+    ``(-1, 1)`` from the top 23 / 52 bits of a 32 / 64-bit word), but the words come straight
+    from ``threefry_2x32(key, 0, 1, ..., n - 1)`` with both halves of every block used: 3x
+    cheaper on CPU than the partitionable ``jax.random.bits`` (which spends a whole block per
+    word). Keys of another PRNG implementation, and other float widths, fall back to
+    ``jax.random.normal``. A different stream than ``jax.random.normal(key, ...)``.
+    """
+    dtype = jnp.dtype(dtype)
+    kd = _threefry_key_data(key)
+    if kd is None or dtype not in (jnp.float32, jnp.float64):
+        return jax.random.normal(key, shape, dtype)
+    n = math.prod(shape)
+    if dtype == jnp.float64:
+        w = threefry_words(kd, 2 * n)
+        bits = (w[:n].astype(jnp.uint64) << 32) | w[n:].astype(jnp.uint64)
+        bits = (bits >> 12) | jnp.uint64(0x3FF0000000000000)
+    else:
+        bits = threefry_words(kd, n)
+        bits = (bits >> 9) | jnp.uint32(0x3F800000)
+    u01 = lax.bitcast_convert_type(bits, dtype) - 1.0  # [0, 1)
+    lo = np.nextafter(np.asarray(-1.0, dtype), np.asarray(0.0, dtype))
+    u = jnp.maximum(lo, u01 * (1.0 - lo) + lo)  # (-1, 1)
+    return (math.sqrt(2.0) * lax.erf_inv(u)).reshape(shape)
 
 
 class EnKFState(NamedTuple):
@@ -76,7 +154,7 @@ def init(key, x0, P0, M: int, n_slots: int = 0) -> EnKFState:
     x0 = jnp.asarray(x0)
     nx = x0.shape[0]
     L = linalg.cov_sqrt(jnp.asarray(P0, x0.dtype))
-    Xc = x0[:, None] + L @ jax.random.normal(key, (nx, M), x0.dtype)
+    Xc = x0[:, None] + L @ standard_normal(key, (nx, M), x0.dtype)
     X = jnp.zeros((nx * (1 + n_slots), M), x0.dtype).at[:nx].set(Xc)
     return EnKFState(X, jnp.zeros((n_slots,), bool))
 
@@ -84,7 +162,7 @@ def init(key, x0, P0, M: int, n_slots: int = 0) -> EnKFState:
 def process_noise(key, Q, nx: int, M: int, dtype) -> jnp.ndarray:
     """``W (nx, M)`` with columns ``~ N(0, Q)``; ``Q (nx, nx)`` or its diagonal ``(nx,)``."""
     Q = jnp.asarray(Q, dtype)
-    N = jax.random.normal(key, (nx, M), dtype)
+    N = standard_normal(key, (nx, M), dtype)
     if Q.ndim == 1:
         return jnp.sqrt(Q)[:, None] * N
     return linalg.cov_sqrt(Q) @ N
@@ -152,14 +230,22 @@ def _predicted(state: EnKFState, X, idx, H, slot) -> jnp.ndarray:
     return jnp.asarray(H, X.dtype) @ Xb
 
 
-def _gain_parts(state, X, z, idx, H, Rm, key, slot, variant):
+def _perturbations(key, Rm, sig, M: int, dtype) -> jnp.ndarray:
+    """``V (m, M)`` with columns ``~ N(0, R)``: ``sig[:, None] N`` for ``R = diag(sig²)`` (no
+    factorisation, no matmul), else ``chol(R) N``."""
+    m = Rm.shape[0]
+    N = standard_normal(key, (m, M), dtype)
+    if sig is not None:
+        return sig[:, None] * N
+    return linalg.cov_sqrt(Rm) @ N
+
+
+def _gain_parts(state, X, z, idx, H, Rm, key, slot, variant, sig=None):
     """Return ``(K (n, m), N (m, M) member innovations, nu (m,), S (m, m))`` for stochastic variants."""
     M = X.shape[1]
-    m = Rm.shape[0]
     E = X - jnp.mean(X, axis=1, keepdims=True)
     HX = _predicted(state, X, idx, H, slot)
-    L = linalg.cov_sqrt(Rm)
-    V = L @ jax.random.normal(key, (m, M), X.dtype)
+    V = _perturbations(key, Rm, sig, M, X.dtype)
     if variant == "paper":
         Zi = HX + V
         Ez = Zi - jnp.mean(Zi, axis=1, keepdims=True)
@@ -238,9 +324,11 @@ def analysis(
     X = state.X
     dtype = X.dtype
     valid = jnp.asarray(valid, bool)
-    Rm = linalg.noise_cov(jnp.asarray(noise, dtype))
+    noise = jnp.asarray(noise, dtype)
+    Rm = linalg.noise_cov(noise)
     m = Rm.shape[0]
     Rm = jnp.where(valid, Rm, jnp.eye(m, dtype=dtype))
+    sig = jnp.where(valid, noise, jnp.ones_like(noise)) if noise.ndim == 1 else None
     if inflation != 1.0:
         xm = jnp.mean(X, axis=1, keepdims=True)
         X = xm + jnp.asarray(inflation, dtype) * (X - xm)
@@ -251,7 +339,7 @@ def analysis(
     else:
         if key is None:
             raise ValueError(f"variant {variant!r} needs a PRNG key")
-        K, Nmem, nu, S = _gain_parts(state, X, z, idx, H, Rm, key, slot, variant)
+        K, Nmem, nu, S = _gain_parts(state, X, z, idx, H, Rm, key, slot, variant, sig)
         X_new = X + K @ Nmem
     nis = linalg.quad_inv(nu, S)
     nan = jnp.asarray(jnp.nan, dtype)
@@ -278,12 +366,14 @@ def gain(
     """
     idx, H, noise = _split_obs(idx, R, H, sigma)
     X = state.X
-    Rm = linalg.noise_cov(jnp.asarray(noise, X.dtype))
+    noise = jnp.asarray(noise, X.dtype)
+    Rm = linalg.noise_cov(noise)
     m = Rm.shape[0]
     z = jnp.zeros((m,), X.dtype)
     if variant == "sqrt":
         return _sqrt_analysis(state, X, z, idx, H, Rm, slot)[1]
-    return _gain_parts(state, X, z, idx, H, Rm, key, slot, variant)[0]
+    sig = noise if noise.ndim == 1 else None
+    return _gain_parts(state, X, z, idx, H, Rm, key, slot, variant, sig)[0]
 
 
 def closed_form_gain(state: EnKFState, idx=None, R=None, slot=None, *, H=None, sigma=None, P=None):

@@ -26,6 +26,7 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 
 from urbannav.errors import InputError
@@ -116,6 +117,24 @@ def _check(kind, sensors, particles, variant, mode, nx):
             )
 
 
+def _diagonal_if_diagonal(Q):
+    """``diag(Q) (nx,)`` when ``Q (nx, nx)`` is a concrete diagonal matrix, else ``Q`` itself.
+
+    The ENKF then draws its process noise as ``sqrt(q_i) N(0, 1)`` row by row instead of
+    ``chol(Q) @ N(0, I)`` (an ``nx x nx`` matmul per member per step); the two agree to
+    rounding (``cov_sqrt``'s jitter). A traced ``Q`` is returned unchanged.
+    """
+    if Q.ndim != 2:
+        return Q
+    try:
+        Qn = np.asarray(Q)
+    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
+        return Q
+    if np.any(Qn != np.diag(np.diag(Qn))):
+        return Q
+    return jnp.asarray(np.diag(Qn), Q.dtype)
+
+
 def make_filter(
     kind: str,
     *,
@@ -156,6 +175,7 @@ def make_filter(
         total += c
     M = int(particles)
     mod = ekf if kind == "ekf" else enkf
+    Q_fore = _diagonal_if_diagonal(Q) if kind == "enkf" else Q
 
     def init(key, x0, P0):
         x0 = jnp.asarray(x0)
@@ -180,7 +200,7 @@ def make_filter(
         if kind == "ekf":
             fstate = ekf.predict(fstate, u, step_fn, Q)
         else:
-            fstate = enkf.forecast(fstate, u, step_fn, Q, keys[0])
+            fstate = enkf.forecast(fstate, u, step_fn, Q_fore, keys[0])
         dtype = fstate.x.dtype if kind == "ekf" else fstate.X.dtype
         nan = jnp.asarray(jnp.nan, dtype)
         nis_all = []

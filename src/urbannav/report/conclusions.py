@@ -29,7 +29,9 @@ def _mean_over_time(ds: xr.Dataset, st: str) -> float:
     return float(ds.rms_error.sel(state=st).mean())
 
 
-def lte_barely_changes_rms_but_shrinks_bounds(res: Mapping[str, Mapping[str, xr.Dataset]]) -> Finding:
+def lte_barely_changes_rms_but_shrinks_bounds(
+    res: Mapping[str, Mapping[str, xr.Dataset]],
+) -> Finding:
     """Sec. V.A: tests 1 vs 2 — RMS within 25 %, and the final 1-sigma smaller with LTE."""
     claim = "LTE barely changes the RMS position error but shrinks the 3-sigma bounds (Sec. V.A, Fig. 14)."
     lines = []
@@ -76,7 +78,9 @@ def enkf_starts_lower_then_drifts(res: Mapping[str, Mapping[str, xr.Dataset]]) -
             ef, nf = _final(e, st), _final(n, st)
             ok = (n0 < 0.5 * e0) and (nf / ef < 1.5) and (nf / ef > 1 / 1.5) and nf > n0
             oks.append(ok)
-            lines.append(f"{t} {st}: t=0 EKF {e0:.2f} / ENKF {n0:.2f} m; t=end {ef:.2f} / {nf:.2f} m")
+            lines.append(
+                f"{t} {st}: t=0 EKF {e0:.2f} / ENKF {n0:.2f} m; t=end {ef:.2f} / {nf:.2f} m"
+            )
     if not lines:
         return Finding(claim, None, "no EKF/ENKF pairs run", ())
     return Finding(
@@ -125,7 +129,9 @@ def descending_first_best(sin: Mapping[str, xr.Dataset]) -> Finding:
     lines, oks = [], []
     for st in ("x_N", "x_E"):
         m = {n: _mean_over_time(sin[n], st) for n in need}
-        oks.append(m["sinusoid down"] < m["sinusoid up"] and m["sinusoid down"] < m["constant 75 m"])
+        oks.append(
+            m["sinusoid down"] < m["sinusoid up"] and m["sinusoid down"] < m["constant 75 m"]
+        )
         lines.append(
             f"{st} time-mean RMS: down {m['sinusoid down']:.2f}, up {m['sinusoid up']:.2f}, "
             f"constant {m['constant 75 m']:.2f} m"
@@ -133,7 +139,9 @@ def descending_first_best(sin: Mapping[str, xr.Dataset]) -> Finding:
     return Finding(claim, bool(all(oks)), "; ".join(lines) + ".", ("fig17_sinusoids.png",))
 
 
-def gain_error_falls_but_stays_large(norms: Mapping[int, np.ndarray], gain_norm: Mapping[int, np.ndarray]) -> Finding:
+def gain_error_falls_but_stays_large(
+    norms: Mapping[int, np.ndarray], gain_norm: Mapping[int, np.ndarray]
+) -> Finding:
     """Appendix B: the time-mean gain error decreases with N, and at the largest N it is still
     more than 10 % of the gain's own norm."""
     claim = (

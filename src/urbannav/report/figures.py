@@ -29,7 +29,10 @@ def rms_trajectories(runs: Mapping[str, xr.Dataset], title: str, path: Path) -> 
     for col, ds in runs.items():
         for ax, st in zip(axes, ("x_N", "x_E"), strict=True):
             ax.plot(
-                ds.time, ds.rms_error.sel(state=st), label=COLUMN_TITLES.get(col, col), **_STYLE.get(col, {})
+                ds.time,
+                ds.rms_error.sel(state=st),
+                label=COLUMN_TITLES.get(col, col),
+                **_STYLE.get(col, {}),
             )
     for ax, st in zip(axes, ("x_N", "x_E"), strict=True):
         ax.set_xlabel("time (s)")
@@ -76,7 +79,9 @@ def sinusoid_comparison(runs: Mapping[str, xr.Dataset], path: Path) -> Path:
         axes[0].plot(ds.time, ds.rms_error.sel(state="x_N"), color=c, label=name)
         axes[1].plot(ds.time, ds.rms_error.sel(state="x_E"), color=c, label=name)
         axes[2].plot(ds.time, ds.truth.sel(state="h").mean("run"), color=c, label=name)
-    for ax, lab in zip(axes, ("RMS error x_N (m)", "RMS error x_E (m)", "mean altitude h (m)"), strict=True):
+    for ax, lab in zip(
+        axes, ("RMS error x_N (m)", "RMS error x_E (m)", "mean altitude h (m)"), strict=True
+    ):
         ax.set_xlabel("time (s)")
         ax.set_ylabel(lab)
         ax.grid(alpha=0.3)

@@ -106,7 +106,7 @@ def write_result(
         tmp.mkdir()
         ds = ds.copy()
         ds.attrs = _json_attrs(dict(ds.attrs))
-        ds.to_zarr(tmp / ZARR_NAME, mode="w", consolidated=False)
+        ds.to_zarr(tmp / ZARR_NAME, mode="w", consolidated=False, zarr_format=2)
         man = dict(manifest or {})
         man.setdefault("files", [ZARR_NAME, *(extra_files or {}).keys()])
         (tmp / MANIFEST_NAME).write_text(json.dumps(man, indent=2, sort_keys=True, default=str))

@@ -12,8 +12,9 @@ import xarray as xr
 from urbannav.config import Scenario
 from urbannav.results.store import check_writable, write_result
 from urbannav.sim.dataset import to_dataset
-from urbannav.sim.model import build_model
+from urbannav.sim.model import Model, build_model
 from urbannav.sim.montecarlo import simulate
+from urbannav.sim.runners import RunnerCache
 
 
 def partial_dir_for(out_dir: str | Path) -> Path:
@@ -29,12 +30,18 @@ def run_study(
     resume: bool = False,
     overwrite: bool = False,
     on_chunk: Callable[[int, int], None] | None = None,
+    cache: RunnerCache | None = None,
+    model: Model | None = None,
 ) -> xr.Dataset:
     """Simulate ``scenario`` (``[montecarlo]`` runs, chunks, seed) and, if ``out_dir`` is given,
-    write the result there atomically. Returns the Dataset."""
+    write the result there atomically. Returns the Dataset.
+
+    ``cache`` shares compiled closed loops between calls; ``model`` a prebuilt
+    :func:`build_model` of ``scenario`` (e.g. with a padded city)."""
     if out_dir is not None:
         check_writable(out_dir, overwrite=overwrite)
-    model = build_model(scenario)
+    if model is None:
+        model = build_model(scenario)
     mc = scenario.montecarlo
     pdir = partial_dir_for(out_dir) if out_dir is not None else None
     if pdir is not None and pdir.exists() and overwrite and not resume:
@@ -48,6 +55,7 @@ def run_study(
         partial_dir=pdir,
         resume=resume,
         on_chunk=on_chunk,
+        runner=cache.get(model) if cache is not None else None,
     )
     elapsed = time.perf_counter() - t0
     ds = to_dataset(rec, model, seed=mc.seed)

@@ -23,8 +23,8 @@ import jax.numpy as jnp
 from jax import lax
 
 from urbannav.sim.model import Arrays, Model
-from urbannav.states import H as H_IDX
 from urbannav.states import PSI, XE, XN
+from urbannav.states import H as H_IDX
 
 # Domains that separate the run key's streams (sensors use their own, see sensors.noise).
 _FILTER_DOMAIN = 0x5EED_F11
@@ -49,6 +49,8 @@ class Record(NamedTuple):
     available: Any
     nis_sum: Any
     nis_count: Any
+    gain_error: Any = None  #: (n_steps,) Appendix B, only with ``record_gain``
+    gain_norm: Any = None  #: (n_steps,)
 
 
 def environment(city, x, *, max_range_m=jnp.inf):
@@ -79,8 +81,11 @@ def _nees(model: Model, fstate, x_true):
     return e @ jnp.linalg.solve(P, e)
 
 
-def make_run(model: Model):
-    """``run(arrays, key) -> Record`` for one Monte Carlo run (pure, jit/vmap-able)."""
+def make_run(model: Model, *, record_gain: bool = False):
+    """``run(arrays, key) -> Record`` for one Monte Carlo run (pure, jit/vmap-able).
+
+    ``record_gain`` (ENKF only): also record, per step, the Frobenius norm of the closed-form
+    minus the ensemble gain of the sensors fused at that step (Appendix B)."""
     from urbannav.sensors import models as smodels
     from urbannav.sensors import noise as snoise
     from urbannav.vehicle import guidance, integrate
@@ -156,7 +161,12 @@ def make_run(model: Model):
                 fused = jnp.isfinite(info.nis)
                 nis_sum = nis_sum + jnp.where(fused, info.nis, 0.0)
                 nis_cnt = nis_cnt + fused.astype(jnp.int32)
-            return (x_next, fs, tuple(new_bufs), nis_sum, nis_cnt), None
+            ys = None
+            if record_gain:
+                ge = jnp.where(jnp.isfinite(info.gain_error), info.gain_error, 0.0)
+                gn = jnp.where(jnp.isfinite(info.gain_norm), info.gain_norm, 0.0)
+                ys = (jnp.sqrt(jnp.sum(ge**2)), jnp.sqrt(jnp.sum(gn**2)))
+            return (x_next, fs, tuple(new_bufs), nis_sum, nis_cnt), ys
 
         def snapshot(x, fs):
             xm, P = _covariance(model, fs)
@@ -168,19 +178,22 @@ def make_run(model: Model):
 
         def block(carry, j):
             ks = j * R + jnp.arange(R)
-            carry, _ = lax.scan(one_step, carry, ks)
-            return carry, snapshot(carry[0], carry[1])
+            carry, ys = lax.scan(one_step, carry, ks)
+            return carry, (snapshot(carry[0], carry[1]), ys)
 
         carry0 = (x0, fstate, bufs, jnp.zeros((n_s,), dtype), jnp.zeros((n_s,), jnp.int32))
         first = snapshot(x0, fstate)
-        carry, recs = lax.scan(block, carry0, jnp.arange(n_rec))
+        carry, (recs, ys) = lax.scan(block, carry0, jnp.arange(n_rec))
         stacked = [jnp.concatenate([f[None], r], axis=0) for f, r in zip(first, recs, strict=True)]
-        return Record(*stacked, nis_sum=carry[3], nis_count=carry[4])
+        gains = {}
+        if record_gain:
+            gains = {"gain_error": ys[0].reshape(-1), "gain_norm": ys[1].reshape(-1)}
+        return Record(*stacked, nis_sum=carry[3], nis_count=carry[4], **gains)
 
     return run
 
 
-def make_chunk_runner(model: Model):
+def make_chunk_runner(model: Model, *, record_gain: bool = False):
     """``runner(arrays, keys (B, 2)) -> Record`` with a leading run axis: ``jit(vmap(run))``."""
-    run = make_run(model)
+    run = make_run(model, record_gain=record_gain)
     return jax.jit(jax.vmap(run, in_axes=(None, 0)))

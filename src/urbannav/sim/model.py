@@ -130,6 +130,41 @@ def process_noise(scenario: Scenario) -> np.ndarray:
     return np.diag(diag)
 
 
+def check_scenario(scenario: Scenario, base_dir: str | None = None) -> None:
+    """Checks beyond the schema that need the subpackages (cheap; no trim, no compile):
+    the sensor suite builds (noise keys, whole steps), the aircraft parameter set and overrides
+    exist, the city preset/generator/loader is valid (generated cities are built; a loader's file
+    must exist). Raises :class:`InputError` naming the field."""
+    from pathlib import Path
+
+    from urbannav.city.generate import PRESETS
+    from urbannav.vehicle.params import aircraft
+
+    build_suite(scenario)
+    aircraft(scenario.vehicle.params, **scenario.vehicle.overrides)
+    c = scenario.city
+    if c.preset is not None:
+        if c.preset not in PRESETS:
+            raise InputError(
+                f"unknown preset (known: {', '.join(PRESETS)})", field="city.preset", value=c.preset
+            )
+    elif c.generator is not None:
+        build_city(scenario, base_dir)
+    else:
+        p = Path(c.path)
+        if base_dir is not None and not p.is_absolute():
+            p = Path(base_dir) / p
+        if not (c.loader == "osm" and c.path == "helsinki") and not p.is_file():
+            raise InputError("file not found", field="city.path", value=c.path)
+    rec = scenario.output.record_every_steps
+    if scenario.n_steps % rec:
+        raise InputError(
+            f"must divide the number of steps ({scenario.n_steps})",
+            field="output.record_every_steps",
+            value=rec,
+        )
+
+
 def build_model(scenario: Scenario, *, dtype: Any = None) -> Model:
     """Everything the closed loop needs, from a validated scenario."""
     from urbannav.vehicle import integrate
@@ -160,7 +195,9 @@ def build_model(scenario: Scenario, *, dtype: Any = None) -> Model:
             sch = type(sch)(sch.period_steps, sch.phase_steps, 0)
         schedules.append(sch)
         fused.append(
-            FusedSensor(inst.name, tuple(inst.idx), sch.period_steps, sch.phase_steps, sch.delay_steps)
+            FusedSensor(
+                inst.name, tuple(inst.idx), sch.period_steps, sch.phase_steps, sch.delay_steps
+            )
         )
     x0 = np.asarray(scenario.vehicle.initial_state.as_list(scenario.guidance.alt_m), float)
     sig0 = np.asarray(scenario.vehicle.initial_sigma.as_list(), float)
@@ -200,4 +237,6 @@ def build_model(scenario: Scenario, *, dtype: Any = None) -> Model:
         params=jax.tree_util.tree_map(cast, params),
         city=city,
     )
-    return Model(scenario, arrays, tuple(suite), tuple(schedules), filt, mode, n_steps, dt, rec, dtype)
+    return Model(
+        scenario, arrays, tuple(suite), tuple(schedules), filt, mode, n_steps, dt, rec, dtype
+    )

@@ -1,10 +1,13 @@
 """Monte Carlo over runs: keys, chunks sized to memory, resumable partial results.
 
-Run ``i`` uses the key ``fold_in(PRNGKey(seed), i)``: it depends on the seed and ``i`` alone, so
-results do not depend on the chunk size, the order of chunks, or how many run at once. Each
-chunk is one call of ``jit(vmap(run))`` over its keys; a short last chunk is padded with the keys
-of the following run indices (computed and discarded) so that every chunk reuses one compiled
-program. Completed chunks are saved as ``.npz`` files in a partial folder, so an interrupted
+Run ``i`` uses the key ``fold_in(PRNGKey(seed), i)``: it depends on the seed and ``i`` alone.
+The computation itself always happens in micro-batches of :data:`MICRO_BATCH` runs, one call of
+one compiled ``jit(vmap(run))`` each: XLA's results for a run depend on the batch shape it was
+computed in (float rounding in reductions), never on its position or its neighbours, so fixing the
+batch shape makes results independent of the chunk size, the order of chunks, and how many
+chunks run at once. A chunk (the unit of saving and resuming, ``chunk_runs`` runs) is covered by
+micro-batches; a short one is padded with the keys of the following run indices (computed and
+discarded). Completed chunks are saved as ``.npz`` files in a partial folder, so an interrupted
 study keeps them and ``resume`` computes only the missing ones.
 """
 
@@ -23,6 +26,9 @@ from urbannav.errors import InputError
 from urbannav.sim.closed_loop import Record, make_chunk_runner
 from urbannav.sim.model import Model
 
+#: Runs per compiled call (the vmapped batch shape); fixed so results never depend on chunking.
+MICRO_BATCH = 8
+
 
 def run_keys(seed: int, start: int, stop: int) -> jax.Array:
     """Keys of runs ``start..stop-1``: ``fold_in(PRNGKey(seed), i)`` (shape (stop-start, 2))."""
@@ -40,7 +46,7 @@ def _fingerprint(model: Model, runs: int, chunk_runs: int, seed: int) -> str:
     from urbannav.config import dump_scenario
 
     text = dump_scenario(model.scenario) + f"\n#runs={runs} chunk={chunk_runs} seed={seed}"
-    text += f" dtype={np.dtype(model.dtype).name}"
+    text += f" dtype={np.dtype(model.dtype).name} micro={MICRO_BATCH}"
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -59,13 +65,15 @@ def simulate(
     partial_dir: str | Path | None = None,
     resume: bool = False,
     on_chunk: Callable[[int, int], None] | None = None,
+    runner: Callable | None = None,
 ) -> dict[str, np.ndarray]:
     """Run ``runs`` Monte Carlo runs of ``model``; returns the Record fields stacked over runs.
 
     ``partial_dir``: where completed chunks are kept (created; must be new unless ``resume``).
     ``on_chunk(done_runs, total_runs)`` is called after each chunk (progress bars).
+    ``runner``: a compiled ``make_chunk_runner`` to reuse (same static structure as ``model``).
     """
-    runner = make_chunk_runner(model)
+    runner = make_chunk_runner(model) if runner is None else runner
     bounds = chunk_bounds(runs, chunk_runs)
     pdir = Path(partial_dir) if partial_dir is not None else None
     if pdir is not None:
@@ -96,10 +104,12 @@ def simulate(
             with np.load(f) as z:
                 rec = {k: z[k] for k in z.files}
         else:
-            keys = run_keys(seed, start, start + chunk_runs)
-            out: Record = runner(model.arrays, keys)
             n = stop - start
-            rec = {k: np.asarray(v)[:n] for k, v in out._asdict().items()}
+            pieces = []
+            for b0 in range(start, stop, MICRO_BATCH):
+                out: Record = runner(model.arrays, run_keys(seed, b0, b0 + MICRO_BATCH))
+                pieces.append({k: np.asarray(v) for k, v in out._asdict().items() if v is not None})
+            rec = {k: np.concatenate([p[k] for p in pieces])[:n] for k in pieces[0]}
             if f is not None:
                 _save_chunk(f, rec)
         parts.append(rec)

@@ -29,10 +29,72 @@ the same), so it enters through the position rates only.
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 
 from urbannav.vehicle.params import AircraftParams
+
+# sin/cos kernels on |r| <= pi/4 after reduction by k pi/2 (see :func:`sincos`).
+# float64: fdlibm __kernel_sin / __kernel_cos; pi/2 in three parts (fdlibm __ieee754_rem_pio2).
+_SIN64 = (
+    -1.66666666666666324348e-01,
+    8.33333333332248946124e-03,
+    -1.98412698298579493134e-04,
+    2.75573137070700676789e-06,
+    -2.50507602534068634195e-08,
+    1.58969099521155010221e-10,
+)
+_COS64 = (
+    4.16666666666666019037e-02,
+    -1.38888888888741095749e-03,
+    2.48015872894767294178e-05,
+    -2.75573143513906633035e-07,
+    2.08757232129817482790e-09,
+    -1.13596475577881948265e-11,
+)
+_PIO2_64 = (1.57079632673412561417e00, 6.07710050630396597660e-11, 2.02226624871116645580e-21)
+# float32 (and narrower): Cephes sinf / cosf kernels; pi/2 in three parts.
+_SIN32 = (-1.6666654611e-1, 8.3321608736e-3, -1.9515295891e-4)
+_COS32 = (4.166664568298827e-2, -1.388731625493765e-3, 2.443315711809948e-5)
+_PIO2_32 = (1.5703125, 4.837512969970703125e-4, 7.54978995489188216e-8)
+
+
+def _horner(z, coefs):
+    acc = coefs[-1]
+    for c in coefs[-2::-1]:
+        acc = c + z * acc
+    return acc
+
+
+def sincos(a):
+    """``(sin a, cos a)`` of a float array, elementwise, sharing one argument reduction.
+
+    ``k = round(2 a / pi)``, ``r = a - k pi/2`` (pi/2 split in three parts, Cody-Waite), so
+    ``|r| <= pi/4``; odd/even minimax polynomials in ``z = r^2`` give ``sin r`` and ``cos r``
+    (fdlibm's kernels in float64, Cephes' in float32), and the quadrant ``k mod 4`` swaps and
+    negates them. Accurate to about one ulp for ``|a|`` up to ~1e5 (far beyond any attitude
+    angle); NaN for non-finite ``a``. Pure arithmetic and selects: it vectorises on every
+    backend, whereas XLA:CPU's own ``sin``/``cos`` cost ~20x an ``exp`` per element.
+    """
+    a = jnp.asarray(a)
+    if a.dtype == jnp.float64:
+        s_c, c_c, pio2 = _SIN64, _COS64, _PIO2_64
+    else:
+        s_c, c_c, pio2 = _SIN32, _COS32, _PIO2_32
+    k = jnp.round(a * (2.0 / math.pi))
+    r = ((a - k * pio2[0]) - k * pio2[1]) - k * pio2[2]
+    z = r * r
+    s = r + r * z * _horner(z, s_c)
+    c = 1.0 - (0.5 * z - z * z * _horner(z, c_c))
+    q = k.astype(jnp.int32)
+    swap = (q & 1) == 1
+    sin_a = jnp.where(swap, c, s)
+    cos_a = jnp.where(swap, s, c)
+    sin_a = jnp.where((q & 2) == 2, -sin_a, sin_a)
+    cos_a = jnp.where(((q + 1) & 2) == 2, -cos_a, cos_a)
+    return sin_a, cos_a
 
 
 def inertia_constants(params: AircraftParams) -> tuple:
@@ -93,11 +155,11 @@ def derivatives(x, u, params: AircraftParams, wind_ned=None):
     dr = u[2]
     ft = u[3]
 
-    sa, ca = jnp.sin(alpha), jnp.cos(alpha)
-    sb, cb = jnp.sin(beta), jnp.cos(beta)
-    sphi, cphi = jnp.sin(phi), jnp.cos(phi)
-    sth, cth = jnp.sin(theta), jnp.cos(theta)
-    spsi, cpsi = jnp.sin(psi), jnp.cos(psi)
+    sa, ca = sincos(alpha)
+    sb, cb = sincos(beta)
+    sphi, cphi = sincos(phi)
+    sth, cth = sincos(theta)
+    spsi, cpsi = sincos(psi)
     inv_v = 1.0 / V
     inv_cth = 1.0 / cth
 

@@ -1,0 +1,260 @@
+"""``urbannav bench``: end-to-end closed-loop throughput, with peers on the same closed loop.
+
+Ours: the engine of ``urbannav run`` (one compiled ``jit(vmap(run))`` per micro-batch of runs)
+on the paper's test 1 (open space: AHRS every step, ADS every 2nd step, GPS 1 Hz delayed 0.1 s),
+timed after compilation. ENKF figure: particle-steps/s = members x runs x steps / s; EKF figure:
+run-steps/s.
+
+Peers, in the same process, on the same closed loop for a short slice (controller on the
+estimate, truth RK4, AHRS/ADS measurements from the truth, then the filter): FilterPy's
+``EnsembleKalmanFilter`` (its predict calls ``fx`` once per member: ``fx`` is our model's RK4
+step jitted for one member) and Stone Soup's ``EnsemblePredictor`` + ``EnsembleUpdater`` (its
+transition gets the whole ensemble: our member-vmapped RK4). The slice has no GPS arrival (the
+peers have no delay compensation); ours fuses everything test 1 has.
+"""
+
+from __future__ import annotations
+
+import datetime
+import platform
+import statistics
+import time
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from urbannav.config import Scenario, load_scenario
+
+
+def _scenario(sets: list[str]) -> Scenario:
+    from urbannav.report.paper import scenario_dir
+
+    return load_scenario(scenario_dir() / "test1.toml", sets)
+
+
+def bench_ours(kind: str, *, runs: int, particles: int, steps: int, reps: int) -> dict[str, Any]:
+    """Median throughput of the engine for ``kind`` over ``reps`` timed calls (after warm-up)."""
+    from urbannav.sim.closed_loop import make_chunk_runner
+    from urbannav.sim.model import build_model
+    from urbannav.sim.montecarlo import MICRO_BATCH, run_keys
+
+    dur = steps * 0.01
+    s = _scenario(
+        [
+            f"filter.kind={kind}",
+            f"filter.particles={particles}",
+            f"montecarlo.duration_s={dur}",
+            f"output.record_every_steps={steps}",
+        ]
+    )
+    m = build_model(s)
+    runner = make_chunk_runner(m)
+    batches = max(1, -(-runs // MICRO_BATCH))
+    keys = [run_keys(1, b * MICRO_BATCH, (b + 1) * MICRO_BATCH) for b in range(batches)]
+    t0 = time.perf_counter()
+    jax.block_until_ready(runner(m.arrays, keys[0]))
+    compile_s = time.perf_counter() - t0
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        outs = [runner(m.arrays, k) for k in keys]
+        jax.block_until_ready(outs)
+        times.append(time.perf_counter() - t0)
+    med = statistics.median(times)
+    n_runs = batches * MICRO_BATCH
+    rs = n_runs * m.n_steps / med
+    return {
+        "run_steps_per_s": rs,
+        "particle_steps_per_s": rs * (particles if kind == "enkf" else 1),
+        "runs": n_runs,
+        "steps": m.n_steps,
+        "particles": particles if kind == "enkf" else 0,
+        "compile_and_first_call_s": compile_s,
+        "times_s": times,
+        "dtype": np.dtype(m.dtype).name,
+    }
+
+
+class _PeerLoop:
+    """The closed loop around a peer filter: our controller, truth RK4 and AHRS/ADS models."""
+
+    def __init__(self, particles: int):
+        from urbannav.sensors import models as sm
+        from urbannav.sensors import noise as sn
+        from urbannav.sim.closed_loop import environment
+        from urbannav.sim.model import build_model
+        from urbannav.vehicle import guidance, integrate
+        from urbannav.vehicle.dynamics import derivatives
+
+        s = _scenario(["montecarlo.precision='float64'", f"filter.particles={particles}"])
+        self.m = m = build_model(s)
+        a = m.arrays
+        p = a.params
+        self.M = particles
+        self.dt = m.dt_s
+        self.x0 = np.asarray(a.x0, float)
+        self.P0 = np.asarray(a.P0, float)
+        self.Q = np.asarray(a.Q, float)
+        self.sensors = [i for i in m.suite if i.type in ("ahrs", "ads")]
+        self.step1 = jax.jit(lambda x, u: integrate.rk4_step(derivatives, x, u, m.dt_s, p))
+        self.stepM = jax.jit(
+            jax.vmap(lambda x, u: integrate.rk4_step(derivatives, x, u, m.dt_s, p), (1, None), 1)
+        )
+        self.ctrl = jax.jit(lambda k, xh: guidance.control(a.x_cmd[k], a.u_ff[k], a.K[k], xh, p))
+        key = jax.random.PRNGKey(0)
+
+        def meas(x, k):
+            env = environment(a.city, x)
+            out = []
+            for inst in self.sensors:
+                mm = sm.measure(inst, x, env, sn.acquisition_key(sn.sensor_key(key, inst.name), k))
+                out.append((mm.z, sm.filter_sigma(inst, env, jnp.float64)))
+            return out
+
+        self.meas = jax.jit(meas)
+
+    def due(self, inst, k: int) -> bool:
+        sch = inst.schedule
+        return k >= sch.phase_steps and (k - sch.phase_steps) % sch.period_steps == 0
+
+    def warm(self):
+        x = jnp.asarray(self.x0)
+        u = self.ctrl(0, x)
+        self.step1(x, u)
+        self.stepM(jnp.tile(x[:, None], (1, self.M)), u)
+        self.meas(x, 1)
+
+
+def bench_filterpy(loop: _PeerLoop, steps: int) -> float:
+    """FilterPy EnsembleKalmanFilter in the closed loop: particle-steps/s (median of step pairs)."""
+    from filterpy.kalman import EnsembleKalmanFilter
+
+    u_box = {}
+
+    def fx(x, dt):
+        return np.asarray(loop.step1(x, u_box["u"]))
+
+    enk = EnsembleKalmanFilter(
+        x=loop.x0.copy(), P=loop.P0, dim_z=6, dt=loop.dt, N=loop.M, hx=lambda x: x, fx=fx
+    )
+    enk.Q = loop.Q
+    loop.warm()
+    x = loop.x0.copy()
+    times = []
+    for k in range(steps):
+        t0 = time.perf_counter()
+        u = loop.ctrl(k, jnp.asarray(enk.x))
+        u_box["u"] = u
+        x = np.asarray(loop.step1(jnp.asarray(x), u))
+        ms = loop.meas(jnp.asarray(x), k + 1)
+        enk.predict()
+        for inst, (z, sig) in zip(loop.sensors, ms, strict=True):
+            if not loop.due(inst, k + 1):
+                continue
+            idx = np.asarray(inst.idx)
+            enk.hx, enk.dim_z, enk._mean_z = (lambda xx, i=idx: xx[i]), len(idx), np.zeros(len(idx))
+            enk.update(np.asarray(z), R=np.diag(np.asarray(sig) ** 2))
+        times.append(time.perf_counter() - t0)
+    assert np.all(np.isfinite(enk.x))
+    pairs = [times[i] + times[i + 1] for i in range(0, len(times) - 1, 2)]
+    return 2 * loop.M / statistics.median(pairs)
+
+
+def bench_stonesoup(loop: _PeerLoop, steps: int) -> float:
+    """Stone Soup ensemble predictor + updater in the closed loop: particle-steps/s."""
+    from stonesoup.models.base import GaussianModel
+    from stonesoup.models.measurement.linear import LinearGaussian
+    from stonesoup.models.transition.base import TransitionModel
+    from stonesoup.predictor.ensemble import EnsemblePredictor
+    from stonesoup.types.array import CovarianceMatrix, StateVector, StateVectors
+    from stonesoup.types.detection import Detection
+    from stonesoup.types.hypothesis import SingleHypothesis
+    from stonesoup.types.state import EnsembleState, GaussianState
+    from stonesoup.updater.ensemble import EnsembleUpdater
+
+    rng = np.random.default_rng(0)
+    cq = np.linalg.cholesky(loop.Q)
+    u_box = {}
+
+    class FixedWingRK4(GaussianModel, TransitionModel):
+        """Our RK4 fixed-wing step applied to the whole ensemble (12, M)."""
+
+        @property
+        def ndim_state(self):
+            return 12
+
+        def covar(self, **kwargs):
+            return CovarianceMatrix(loop.Q)
+
+        def function(self, state, noise=False, **kwargs):
+            out = np.asarray(loop.stepM(np.asarray(state.state_vector, float), u_box["u"]))
+            if noise:
+                out = out + cq @ rng.standard_normal(out.shape)
+            return StateVectors(out)
+
+    predictor = EnsemblePredictor(FixedWingRK4())
+    t = datetime.datetime(2016, 1, 1)
+    state = EnsembleState.from_gaussian_state(
+        GaussianState(StateVector(loop.x0), CovarianceMatrix(loop.P0), timestamp=t), loop.M
+    )
+    loop.warm()
+    x = loop.x0.copy()
+    times = []
+    for k in range(steps):
+        t0 = time.perf_counter()
+        xh = np.asarray(state.state_vector, float).mean(axis=1)
+        u = loop.ctrl(k, jnp.asarray(xh))
+        u_box["u"] = u
+        x = np.asarray(loop.step1(jnp.asarray(x), u))
+        ms = loop.meas(jnp.asarray(x), k + 1)
+        t = t + datetime.timedelta(seconds=loop.dt)
+        state = predictor.predict(state, timestamp=t)
+        for inst, (z, sig) in zip(loop.sensors, ms, strict=True):
+            if not loop.due(inst, k + 1):
+                continue
+            mm = LinearGaussian(
+                ndim_state=12, mapping=tuple(inst.idx), noise_covar=np.diag(np.asarray(sig) ** 2)
+            )
+            det = Detection(StateVector(np.asarray(z)), timestamp=t, measurement_model=mm)
+            state = EnsembleUpdater(mm).update(SingleHypothesis(state, det))
+        times.append(time.perf_counter() - t0)
+    assert np.all(np.isfinite(np.asarray(state.state_vector, float)))
+    pairs = [times[i] + times[i + 1] for i in range(0, len(times) - 1, 2)]
+    return 2 * loop.M / statistics.median(pairs)
+
+
+def run_bench(
+    *,
+    particles: int = 1000,
+    enkf_runs: int = 8,
+    ekf_runs: int = 64,
+    steps: int = 400,
+    reps: int = 3,
+    peer_steps: int = 20,
+    peers: bool = True,
+) -> dict[str, Any]:
+    """All figures of ``urbannav bench`` (see module docstring)."""
+    dev = jax.devices()[0]
+    out: dict[str, Any] = {
+        "backend": jax.default_backend(),
+        "device": getattr(dev, "device_kind", str(dev)),
+        "machine": f"{platform.machine()} {jax.local_device_count()} device(s)",
+        "jax": jax.__version__,
+    }
+    enkf = bench_ours("enkf", runs=enkf_runs, particles=particles, steps=steps, reps=reps)
+    ekf = bench_ours("ekf", runs=ekf_runs, particles=particles, steps=steps, reps=reps)
+    out["enkf"] = enkf
+    out["ekf"] = ekf
+    out["ours_enkf_particle_steps_per_s"] = enkf["particle_steps_per_s"]
+    out["ours_ekf_run_steps_per_s"] = ekf["run_steps_per_s"]
+    if peers:
+        loop = _PeerLoop(particles)
+        fp = bench_filterpy(loop, peer_steps)
+        ss = bench_stonesoup(loop, max(peer_steps, 20))
+        out["filterpy_particle_steps_per_s"] = fp
+        out["stonesoup_particle_steps_per_s"] = ss
+        out["ratio_filterpy"] = enkf["particle_steps_per_s"] / fp
+        out["ratio_stonesoup"] = enkf["particle_steps_per_s"] / ss
+    return out

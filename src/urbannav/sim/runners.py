@@ -1,0 +1,84 @@
+"""Sharing compiled closed loops between studies of the same static structure.
+
+A closed loop is compiled for its static structure (sensor suite and schedules, filter kind,
+mode, members, clock, record grid, dtype, aircraft) and its array shapes. Studies that agree on
+all of these reuse one compiled program: :class:`RunnerCache` keys runners by the structure, and
+:func:`pad_cities` gives several cities common array shapes (masked padding) so that, e.g., the
+paper's tests 3, 5 and 6 share one program per filter column.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from urbannav.sim.closed_loop import make_chunk_runner
+from urbannav.sim.model import Model
+
+
+def structure_key(model: Model) -> tuple:
+    """Everything static that the compiled closed loop of ``model`` depends on."""
+    s = model.scenario
+    f = s.filter
+    return (
+        tuple(model.suite),
+        tuple(model.schedules),
+        model.filt.kind,
+        model.mode,
+        int(f.particles) if f.kind == "enkf" else 0,
+        f.enkf_variant,
+        float(f.inflation),
+        model.n_steps,
+        model.record_every,
+        float(model.dt_s),
+        np.dtype(model.dtype).name,
+        np.asarray(model.arrays.Q).tobytes(),
+        s.vehicle.params,
+        tuple(sorted(s.vehicle.overrides.items())),
+    )
+
+
+class RunnerCache:
+    """Compiled runners by :func:`structure_key` (an explicit object, not module state)."""
+
+    def __init__(self) -> None:
+        self._runners: dict[tuple, Callable] = {}
+
+    def get(self, model: Model) -> Callable:
+        key = structure_key(model)
+        if key not in self._runners:
+            self._runners[key] = make_chunk_runner(model)
+        return self._runners[key]
+
+    def __len__(self) -> int:
+        return len(self._runners)
+
+
+def _fill(name: str, dtype: np.dtype) -> Any:
+    if np.dtype(dtype) == np.dtype(bool):
+        return False
+    if name in ("bldg_block", "wall_bldg"):
+        return -1
+    if name == "block_reach_m":
+        return 1.0
+    return 0
+
+
+def pad_cities(cities: Sequence[Any]) -> list[Any]:
+    """The cities with every array padded (masked entries) to the common largest shape."""
+    if not cities:
+        return []
+    fields = cities[0]._fields
+    out = [c._asdict() for c in cities]
+    for name in fields:
+        arrs = [np.asarray(c[name]) for c in out]
+        if any(a.ndim != arrs[0].ndim for a in arrs):
+            continue
+        target = tuple(max(a.shape[i] for a in arrs) for i in range(arrs[0].ndim))
+        for c, a in zip(out, arrs, strict=True):
+            if a.shape != target:
+                pad = [(0, t - s) for s, t in zip(a.shape, target, strict=True)]
+                c[name] = np.pad(a, pad, constant_values=_fill(name, a.dtype))
+    return [type(cities[0])(**c) for c in out]
