@@ -19,7 +19,8 @@ def register(app: typer.Typer) -> None:
         overwrite: bool = typer.Option(False, "--overwrite", help="replace an existing folder"),
     ) -> None:
         """Reproduce the paper: Tables 9-10, Figs. 12-17 and B1, and report.md."""
-        from urbannav.report.paper import SCALES, reproduce as _reproduce
+        from urbannav.report.paper import SCALES
+        from urbannav.report.paper import reproduce as _reproduce
         from urbannav.results.store import check_writable
 
         if scale not in SCALES:

@@ -32,7 +32,7 @@ from urbannav.config import Scenario, load_scenario
 from urbannav.errors import InputError
 from urbannav.report import conclusions, figures, tables
 from urbannav.report.published import COLUMNS, TABLE_OF_TEST
-from urbannav.results.store import check_writable, provenance, write_result
+from urbannav.results.store import check_writable, provenance
 from urbannav.sim.api import run_study
 from urbannav.sim.model import build_model
 from urbannav.sim.runners import RunnerCache, pad_cities
