@@ -250,6 +250,17 @@ def run_bench(
     out["ours_enkf_particle_steps_per_s"] = enkf["particle_steps_per_s"]
     out["ours_ekf_run_steps_per_s"] = ekf["run_steps_per_s"]
     if peers:
+        try:
+            import filterpy  # noqa: F401
+            import stonesoup  # noqa: F401
+        except ImportError:
+            from urbannav.errors import InputError
+
+            raise InputError(
+                "the peers need FilterPy and Stone Soup: pip install -e '.[bench]' "
+                "(or pass --no-peers)",
+                field="bench",
+            ) from None
         loop = _PeerLoop(particles)
         fp = bench_filterpy(loop, peer_steps)
         ss = bench_stonesoup(loop, max(peer_steps, 20))

@@ -51,3 +51,22 @@ def test_rk4_on_batches(ac, level):
     step = jax.vmap(jax.vmap(lambda x: integrate.rk4_step(dynamics.derivatives, x, u, 0.01, ac)))
     got2 = np.asarray(step(xb))
     np.testing.assert_allclose(np.moveaxis(got2, -1, 0).reshape(12, 6), want[:, :6], rtol=1e-12)
+
+
+def test_looped_rk4_equals_unrolled(ac, level):
+    """The scan-over-stages RK4 is the same step to rounding, also through jacfwd (Eq. 9)."""
+    x0 = jnp.asarray(
+        level.x + np.array([0, 0, 0, 1.0, 0.02, 0.01, 0.1, -0.02, 0.1, 0.1, 0.05, -0.1])
+    )
+    u = jnp.asarray(level.u + np.array([0.01, -0.02, 0.01, 3.0]))
+
+    def a(x):
+        return integrate.rk4_step(dynamics.derivatives, x, u, 0.01, ac)
+
+    def b(x):
+        return integrate.rk4_step_looped(dynamics.derivatives, x, u, 0.01, ac)
+
+    np.testing.assert_allclose(np.asarray(b(x0)), np.asarray(a(x0)), rtol=1e-13, atol=1e-12)
+    np.testing.assert_allclose(
+        np.asarray(jax.jacfwd(b)(x0)), np.asarray(jax.jacfwd(a)(x0)), rtol=1e-11, atol=1e-12
+    )

@@ -57,6 +57,10 @@ class FilterInfo(NamedTuple):
     mean: jnp.ndarray
     std: jnp.ndarray
     nis: jnp.ndarray
+    #: with ``record_gain`` (ENKF): ``||K_closed-form - K_ensemble||_F`` and ``||K_closed-form||_F``
+    #: per sensor fused at this step (NaN otherwise), Appendix B; else None.
+    gain_error: jnp.ndarray | None = None
+    gain_norm: jnp.ndarray | None = None
 
 
 class Filter(NamedTuple):
@@ -146,6 +150,7 @@ def make_filter(
     mode: str = "clone",
     inflation: float = 1.0,
     draw_initial: bool = True,
+    record_gain: bool = False,
 ) -> Filter:
     """Build the filter step for the engine.
 
@@ -156,6 +161,9 @@ def make_filter(
     (``"clone"``, ``"acquisition"``, ``"naive"``); ``inflation`` ENKF multiplicative inflation;
     ``draw_initial`` (EKF only): draw the initial estimate from ``N(x0, P0)`` as the paper does
     (Sec. III.E.1); the ENKF always draws its members from ``N(x0, P0)``.
+    ``record_gain`` (ENKF only): report per sensor the Frobenius norm of the closed-form gain
+    (``enkf.closed_form_gain``: the forecast ensemble's sample covariance, exact R) minus the
+    gain the analysis applied (Eqs. B1-B2), for Appendix B.
 
     Returns a :class:`Filter`: ``init(key, x0 (nx,), P0 (nx, nx)) -> fstate``;
     ``step(fstate, u (nu,), k (int scalar, unbatched), arrivals, key) -> (fstate, FilterInfo)``
@@ -166,6 +174,8 @@ def make_filter(
     Q = jnp.asarray(Q)
     nx = Q.shape[0]
     _check(kind, sensors, particles, variant, mode, nx)
+    if record_gain and kind != "enkf":
+        raise InputError("record_gain is for the ENKF (Appendix B)", field="kind", value=kind)
     use_clone = mode == "clone"
     per = [delayed.n_slots_for(s.period_steps, s.delay_steps) if use_clone else 0 for s in sensors]
     offsets = []
@@ -203,7 +213,7 @@ def make_filter(
             fstate = enkf.forecast(fstate, u, step_fn, Q_fore, keys[0])
         dtype = fstate.x.dtype if kind == "ekf" else fstate.X.dtype
         nan = jnp.asarray(jnp.nan, dtype)
-        nis_all = []
+        nis_all, gerr_all, gnorm_all = [], [], []
         for i, s in enumerate(sensors):
             z, sigma, valid = arrivals[i]
             idx_i = tuple(int(j) for j in s.idx)
@@ -221,10 +231,20 @@ def make_filter(
                 out, inf = _fuse(fs, z, sigma, valid, kk, slot, idx)
                 if slot is not None:
                     out = mod.release(out, slot)
-                return out, inf.nis.astype(dtype)
+                gains = ()
+                if record_gain:
+                    Kc = enkf.closed_form_gain(fs, idx, sigma, slot)
+                    ge = jnp.sqrt(jnp.sum((Kc - inf.K) ** 2))
+                    gn = jnp.sqrt(jnp.sum(Kc**2))
+                    gains = (jnp.where(valid, ge, nan), jnp.where(valid, gn, nan))
+                return out, (inf.nis.astype(dtype), *gains)
 
-            fstate, nis = lax.cond(due, fuse, lambda fs: (fs, nan), fstate)
-            nis_all.append(nis)
+            skip = (nan, nan, nan) if record_gain else (nan,)
+            fstate, res = lax.cond(due, fuse, lambda fs, skip=skip: (fs, skip), fstate)
+            nis_all.append(res[0])
+            if record_gain:
+                gerr_all.append(res[1])
+                gnorm_all.append(res[2])
             if c > 0:
                 acq = delayed.is_acquisition(k, s.period_steps, s.phase_steps)
                 slot_a = offsets[i] + delayed.slot_of(k, s.period_steps, s.phase_steps, c)
@@ -237,6 +257,8 @@ def make_filter(
         else:
             xm, sd = enkf.mean_std(fstate)
         nis_vec = jnp.stack(nis_all) if nis_all else jnp.zeros((0,), dtype)
+        if record_gain and sensors:
+            return fstate, FilterInfo(xm, sd, nis_vec, jnp.stack(gerr_all), jnp.stack(gnorm_all))
         return fstate, FilterInfo(xm, sd, nis_vec)
 
     def mean(fstate):

@@ -164,14 +164,57 @@ def gain_error_falls_but_stays_large(
     )
 
 
-def render(findings: list[Finding], header: str) -> str:
-    """report.md text."""
+#: Why our numbers can differ from the paper's, by finding (shown when a claim is not reproduced).
+#: Each statement rests on a measurement described in docs/paper-notes.md.
+WHY = {
+    "lte": (
+        "With the EKF the claim holds (RMS within a few per cent, final sigma smaller with LTE). "
+        "Where it fails it is the ENKF column: see the ENKF finding below."
+    ),
+    "enkf": (
+        "Our ENKF (the paper's variant: perturbed observations, sample P_zz, Eqs. B1-B2, no "
+        "inflation or localisation) does start far below the EKF, but it does not settle at EKF "
+        "levels: its lateral error grows to several metres while its own sigma shrinks well below "
+        "the EKF's. Without any position sensor the ensemble spread of x_E still falls (1.0 m to "
+        "about 0.5 m in 6 s at N = 1000) where the EKF's grows (1.0 m to 1.5 m): each of the "
+        "~2.5 analyses per step (AHRS every step, ADS every second step) removes about 1/N of the "
+        "spread along unobserved directions through spurious sample correlations, so the "
+        "ensemble becomes overconfident and under-weights GPS and LTE. Fewer analyses per step "
+        "keep more spread (AHRS at 50 Hz: sigma 0.84 m instead of 0.48 m). The paper's ENKF "
+        "evidently lost less spread; its text does not say how often it ran the analysis or "
+        "whether it stacked the sensors of one step into one analysis, which would do the same. "
+        "The quick scale's 200 members make it worse than the paper's 1000."
+    ),
+    "canyon": (
+        "The EKF columns reproduce it; the ENKF column does not, because its open-space error is "
+        "already inflated by the ensemble collapse described above."
+    ),
+    "sinusoid": (
+        "The effect is small in our realistic city: GPS is lost only in ALT-3 (below the "
+        "shortest building) and its accuracy changes by class, and the city's geometry is ours "
+        "(the paper's Fig. 11 gives no dimensions)."
+    ),
+    "gain": (
+        "With few particles the ensemble's spread collapses (see the ENKF finding), which makes "
+        "both gains small, so the time-mean error need not fall monotonically at small N."
+    ),
+}
+
+
+def render(findings: list[Finding], header: str, why: dict[str, str] | None = None) -> str:
+    """report.md text; ``why`` maps a finding's position key to the explanation shown when it is
+    not reproduced (default :data:`WHY`)."""
+    why = WHY if why is None else why
+    keys = list(why)
     out = [header, ""]
-    for f in findings:
+    for i, f in enumerate(findings):
         verdict = {True: "reproduced", False: "NOT reproduced", None: "not checked"}[f.reproduced]
         out.append(f"## {f.claim}")
         out.append("")
         out.append(f"**Verdict: {verdict}.** {f.evidence}")
+        if f.reproduced is False and i < len(keys):
+            out.append("")
+            out.append(f"*Why it differs:* {why[keys[i]]}")
         if f.figures:
             out.append("")
             out.append("Figures: " + ", ".join(f"[{p}]({p})" for p in f.figures))

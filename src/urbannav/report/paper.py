@@ -53,14 +53,17 @@ class Scale(NamedTuple):
 
 
 SCALES = {
-    "quick": Scale("quick", 16, 8, 200, 4, (100, 200, 500, 1000), 5.0),
+    "quick": Scale("quick", 16, 8, 200, 8, (300, 3000), 3.0),
     "paper": Scale("paper", 500, 500, 1000, 100, (500, 1000, 5000, 10000), 20.0),
 }
 
 
 def scenario_dir() -> Path:
-    """The shipped ``scenarios/paper`` folder (source checkout)."""
+    """The shipped ``scenarios/paper`` folder (installed wheel, or the source checkout)."""
     here = Path(__file__).resolve()
+    packaged = here.parents[1] / "_scenarios" / "paper"
+    if packaged.is_dir():
+        return packaged
     for parent in here.parents:
         cand = parent / "scenarios" / "paper"
         if cand.is_dir():
@@ -68,7 +71,7 @@ def scenario_dir() -> Path:
     raise InputError("cannot find the shipped scenarios/paper folder", field="reproduce")
 
 
-def column_scenario(base: Scenario, column: str, scale: Scale, path: Path) -> Scenario:
+def column_scenario(path: Path, column: str, scale: Scale) -> Scenario:
     """The scenario of one Table 9/10 column: filter kind and delay handling, runs, members."""
     kind, delay = COLUMNS[column]
     runs = scale.enkf_runs if kind == "enkf" else scale.ekf_runs
@@ -84,7 +87,7 @@ def column_scenario(base: Scenario, column: str, scale: Scale, path: Path) -> Sc
 
 def _constant_reference(path: Path, column: str, scale: Scale) -> Scenario:
     """Fig. 17's reference: the realistic city at a constant 75 m (test 5 with a centreline)."""
-    s = column_scenario(load_scenario(path), column, scale, path)
+    s = column_scenario(path, column, scale)
     data = s.model_dump(mode="json", exclude_none=True)
     data["guidance"]["profile"] = "centreline"
     data["name"] = "constant75"
@@ -161,6 +164,12 @@ def reproduce(
     return out
 
 
+def _plan_of(arrays):
+    from urbannav.vehicle.guidance import GuidancePlan
+
+    return GuidancePlan(np.asarray(arrays.x_cmd), np.asarray(arrays.u_ff), np.asarray(arrays.K))
+
+
 def _run_all(sc: Scale, tmp: Path, timings: dict[str, float], log):
     from urbannav.sim.gain_study import gain_study
 
@@ -169,12 +178,21 @@ def _run_all(sc: Scale, tmp: Path, timings: dict[str, float], log):
     jobs: list[tuple[str, str, Scenario]] = []
     for t in TESTS:
         for col in COLUMNS:
-            jobs.append((t, col, column_scenario(load_scenario(sdir / f"{t}.toml"), col, sc, sdir)))
+            jobs.append((t, col, column_scenario(sdir / f"{t}.toml", col, sc)))
     for col in COLUMNS:
         jobs.append(("constant75", col, _constant_reference(sdir / "test5.toml", col, sc)))
     # build every model, then give the cities of one suite structure common shapes so that
     # they share one compiled closed loop (tests 3, 5, 6 and the reference)
-    models = {(t, c): build_model(s) for t, c, s in jobs}
+    shared: dict[str, tuple[Any, Any]] = {}  # test -> (guidance plan, city): same per column
+    models = {}
+    for t, c, s in jobs:
+        if t in shared:
+            m = build_model(s, plan=shared[t][0], city=shared[t][1])
+        else:
+            m = build_model(s)
+            a = m.arrays
+            shared[t] = (_plan_of(a), a.city)
+        models[(t, c)] = m
     groups: dict[tuple, list[tuple[str, str]]] = {}
     from urbannav.sim.runners import structure_key
 

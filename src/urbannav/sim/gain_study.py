@@ -47,7 +47,7 @@ def gain_study(
     for n in particles:
         data["filter"]["particles"] = int(n)
         s = scenario_from_dict(data)
-        model = build_model(s)
+        model = build_model(s, record_gain=True)
         runner = make_chunk_runner(model, record_gain=True)
         e_sum = None
         k_sum = None

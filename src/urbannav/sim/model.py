@@ -165,8 +165,19 @@ def check_scenario(scenario: Scenario, base_dir: str | None = None) -> None:
         )
 
 
-def build_model(scenario: Scenario, *, dtype: Any = None) -> Model:
-    """Everything the closed loop needs, from a validated scenario."""
+def build_model(
+    scenario: Scenario,
+    *,
+    dtype: Any = None,
+    record_gain: bool = False,
+    plan: Any = None,
+    city: Any = None,
+) -> Model:
+    """Everything the closed loop needs, from a validated scenario.
+
+    ``record_gain``: the ENKF also reports its gain error per sensor (Appendix B).
+    ``plan``, ``city``: a guidance plan / city already built for this scenario's ``[guidance]``
+    and ``[city]`` (studies that differ only in the filter share them)."""
     from urbannav.vehicle import integrate
     from urbannav.vehicle.dynamics import derivatives
     from urbannav.vehicle.params import aircraft
@@ -183,8 +194,8 @@ def build_model(scenario: Scenario, *, dtype: Any = None) -> Model:
             value=rec,
         )
     params = aircraft(scenario.vehicle.params, **scenario.vehicle.overrides)
-    city = build_city(scenario)
-    plan = build_guidance(scenario, params)
+    city = build_city(scenario) if city is None else city
+    plan = build_guidance(scenario, params) if plan is None else plan
     suite = build_suite(scenario)
     mode = filter_mode(scenario.filter.delay_compensation)
     schedules = []
@@ -206,10 +217,14 @@ def build_model(scenario: Scenario, *, dtype: Any = None) -> Model:
     Q_truth = np.diag(Q) if scenario.vehicle.truth_process_noise else np.zeros(N_STATES)
     dt = mc.dt_s
 
-    def step_fn(x, u, _p=params):
-        return integrate.rk4_step(derivatives, x, u, dt, _p)
-
     f = scenario.filter
+    # The EKF differentiates one state's step (jacfwd): the looped RK4 compiles to a quarter of
+    # the program; the ENKF integrates (12, M) ensembles: the unrolled RK4 fuses across members.
+    rk4 = integrate.rk4_step if f.kind == "enkf" else integrate.rk4_step_looped
+
+    def step_fn(x, u, _p=params):
+        return rk4(derivatives, x, u, dt, _p)
+
     filt = make_filter(
         f.kind,
         step_fn=step_fn,
@@ -219,6 +234,7 @@ def build_model(scenario: Scenario, *, dtype: Any = None) -> Model:
         variant=f.enkf_variant,
         mode=mode,
         inflation=f.inflation,
+        record_gain=record_gain,
     )
 
     def cast(a):
