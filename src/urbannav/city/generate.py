@@ -246,7 +246,7 @@ def grid(
 
 
 #: Height ranges (shortest, tallest) of the main-street rows of the ``realistic`` preset;
-#: see docs/notes/city.md for the design against the sinusoidal paths of tests 5-6.
+#: see docs/paper-notes.md for the design against the sinusoidal paths of tests 5-6.
 REALISTIC_MAIN_STREET_M: Mapping[int, tuple[float, float]] = MappingProxyType(
     {
         0: (45.0, 95.0),

@@ -6,7 +6,7 @@ x_E = 0):
 - ``centreline:H``: constant altitude H;
 - ``sinusoid-up:H[:AMP[:WAVELENGTH]]``: h = H + AMP sin(2 pi s / WAVELENGTH),
   s = x_N - 5 (test 5, climbing first); ``sinusoid-down``: H - AMP sin(...) (test 6).
-  Defaults AMP = 12 m, WAVELENGTH = 340 m (our reading, docs/notes/city.md);
+  Defaults AMP = 12 m, WAVELENGTH = 340 m (our reading, docs/paper-notes.md);
 - otherwise a CSV file with columns x_N, x_E, h (a header line is optional).
 """
 

@@ -12,7 +12,7 @@ state error in SI units: m, m/s, rad, rad/s) and ``D_u = I`` (u in rad and N). T
 design (:func:`design`, used by the guidance and the CLI) takes ``D_u = diag(1, 1, 1,
 F_T,max)``: surfaces in radians, thrust as a fraction of its maximum (a throttle setting);
 with it the h, q, beta, x_E, psi gains come out close to Table C1 in magnitude (see
-``docs/notes/vehicle.md``). ``K = R^{-1} B^T P`` from ``scipy.linalg.solve_continuous_are``; the
+``docs/paper-notes.md``). ``K = R^{-1} B^T P`` from ``scipy.linalg.solve_continuous_are``; the
 control law is ``u = K (x_cmd - x) + u_trim`` (Eq. 3), closed loop ``A - B K``.
 """
 

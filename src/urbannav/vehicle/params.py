@@ -5,7 +5,7 @@ default set ``"aerosonde-paper"`` is the Aerosonde of Beard & McLain, *Small Unm
 Aircraft* (2012), companion code ``mavsim_python/parameters/aerosonde_parameters.py``, with
 the mass raised from 11 kg to 22.66 kg (inertia scaled by the same ratio) so that level
 trim at V_T = 30 m/s has alpha = theta = 0.0893 rad, the paper's Table 8 state.
-``"aerosonde"`` is the unmodified 11 kg book aircraft. See ``docs/notes/vehicle.md``.
+``"aerosonde"`` is the unmodified 11 kg book aircraft. See ``docs/paper-notes.md``.
 
 Units are SI: kg, kg m^2, m, m^2, kg/m^3, m/s^2, rad; thrust in newtons.
 Control limits are part of the parameters and are applied by ``dynamics.saturate``.
