@@ -50,11 +50,14 @@ class Scale(NamedTuple):
     gain_runs: int
     gain_particles: tuple[int, ...]
     gain_duration_s: float
+    duration_s: float = 20.0  #: flight time of the matrix (Table 7: 20 s)
 
 
 SCALES = {
     "quick": Scale("quick", 16, 8, 200, 8, (300, 3000), 3.0),
     "paper": Scale("paper", 500, 500, 1000, 100, (500, 1000, 5000, 10000), 20.0),
+    #: the whole pipeline in seconds of flight, for tests (not a reproduction)
+    "smoke": Scale("smoke", 8, 8, 20, 8, (20, 40), 0.5, duration_s=2.0),
 }
 
 
@@ -81,6 +84,7 @@ def column_scenario(path: Path, column: str, scale: Scale) -> Scenario:
         f"montecarlo.runs={runs}",
         f"filter.particles={scale.particles}",
         f"montecarlo.chunk_runs={max(8, min(64, runs))}",
+        f"montecarlo.duration_s={scale.duration_s}",
     ]
     return load_scenario(path, sets)
 
