@@ -88,7 +88,7 @@ class _PeerLoop:
         from urbannav.vehicle import guidance, integrate
         from urbannav.vehicle.dynamics import derivatives
 
-        s = _scenario(["montecarlo.precision='float64'", f"filter.particles={particles}"])
+        s = _scenario([f"filter.particles={particles}"])
         self.m = m = build_model(s)
         a = m.arrays
         p = a.params
@@ -110,7 +110,7 @@ class _PeerLoop:
             out = []
             for inst in self.sensors:
                 mm = sm.measure(inst, x, env, sn.acquisition_key(sn.sensor_key(key, inst.name), k))
-                out.append((mm.z, sm.filter_sigma(inst, env, jnp.float64)))
+                out.append((mm.z, sm.filter_sigma(inst, env)))
             return out
 
         self.meas = jax.jit(meas)

@@ -100,6 +100,7 @@ def make_run(model: Model, *, record_gain: bool = False):
     dtype = model.dtype
     n_s = len(suite)
     nbuf = [s.delay_steps // s.period_steps + 1 for s in schedules]
+    truth_noise = bool(model.scenario.vehicle.truth_process_noise)
 
     def acquire(i, k, x, env, skey, buf):
         """Sensor i at step k: measure if due, store in its delay line, read what arrives."""
@@ -146,8 +147,9 @@ def make_run(model: Model, *, record_gain: bool = False):
             x_hat = filt.mean(fs)
             u = guidance.control(arrays.x_cmd[k], arrays.u_ff[k], arrays.K[k], x_hat, params)
             x_next = integrate.rk4_step_looped(derivatives, x, u, dt, params)
-            w = jax.random.normal(jax.random.fold_in(k_truth, k), x.shape, dtype)
-            x_next = x_next + q_sd * w
+            if truth_noise:  # static: no draws at all when the truth is deterministic
+                w = jax.random.normal(jax.random.fold_in(k_truth, k), x.shape, dtype)
+                x_next = x_next + q_sd * w
             k1 = k + 1
             env = environment(city, x_next)
             new_bufs = []
