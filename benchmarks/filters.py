@@ -4,10 +4,13 @@ Forecast (RK4, dt = 0.01 s, process noise Q = 1e-4 I) + analysis with the paper'
 step: phi, theta, psi, p, q, r) and ADS (every 2nd step: h, V_T, alpha, beta), Table 4 sigmas,
 N = 1000 members. Ours: ``urbannav.filters.fusion`` (ENKF, ``variant="paper"``) in a
 ``lax.scan``, ``vmap`` over Monte Carlo runs. Peers in the same process on the same model:
-FilterPy's ``EnsembleKalmanFilter`` (its predict calls ``fx`` once per member: we give it the
-model as a jitted single-member JAX function) and Stone Soup's ``EnsemblePredictor`` +
-``EnsembleUpdater`` (its transition function gets the whole ensemble: we give it the jitted,
-member-vmapped JAX RK4). Figures are particle-steps per second = members x runs x steps / s,
+FilterPy's ``EnsembleKalmanFilter`` (its predict calls ``fx`` once per member) and Stone Soup's
+``EnsemblePredictor`` + ``EnsembleUpdater`` (its transition function gets the whole ensemble).
+The peers' model is the same equations (``dynamics.derivatives_numpy``, tested equal to the JAX
+model) evaluated by NumPy, as their users would write it: per member for FilterPy, on the
+(12, M) ensemble for Stone Soup. ``--peer-model jax`` gives them our jitted JAX step instead
+(faster for FilterPy's per-member calls); ``both`` (default) reports both, the headline keys
+with NumPy. Figures are particle-steps per second = members x runs x steps / s,
 medians over repetitions.
 
     python benchmarks/filters.py [--json] [--runs 20] [--steps 200] [--reps 5] [--dtype float32]
@@ -86,11 +89,18 @@ def bench_ours(runs, steps, reps, dtype):
     return M * runs * steps / statistics.median(times), times
 
 
-def bench_filterpy(steps):
+def _numpy_step(u):
+    """The same RK4 step of the same equations, evaluated by NumPy (float64)."""
+    p = params.aircraft()
+    u = np.asarray(u, float)
+    return lambda x: integrate.rk4_step(dynamics.derivatives_numpy, x, u, DT, p)
+
+
+def bench_filterpy(steps, model="numpy"):
     from filterpy.kalman import EnsembleKalmanFilter
 
     step_fn, _, _, u, x0, P0 = _model(jnp.result_type(float))
-    one = jax.jit(lambda x: step_fn(x, u))
+    one = jax.jit(lambda x: step_fn(x, u)) if model == "jax" else _numpy_step(u)
 
     def fx(x, dt):
         return np.asarray(one(x))
@@ -116,7 +126,7 @@ def bench_filterpy(steps):
     return 2 * M / statistics.median(pair), times
 
 
-def bench_stonesoup(steps):
+def bench_stonesoup(steps, model="numpy"):
     from stonesoup.models.base import GaussianModel
     from stonesoup.models.measurement.linear import LinearGaussian
     from stonesoup.models.transition.base import TransitionModel
@@ -128,7 +138,10 @@ def bench_stonesoup(steps):
     from stonesoup.updater.ensemble import EnsembleUpdater
 
     step_fn, _, _, u, x0, P0 = _model(jnp.result_type(float))
-    batch = jax.jit(jax.vmap(lambda x: step_fn(x, u), in_axes=1, out_axes=1))
+    if model == "jax":
+        batch = jax.jit(jax.vmap(lambda x: step_fn(x, u), in_axes=1, out_axes=1))
+    else:
+        batch = _numpy_step(u)  # component-wise code: (12, M) rows are batches
     rng = np.random.default_rng(0)
     Q = 1e-4 * np.eye(12)
 
@@ -197,14 +210,32 @@ def main(argv=None):
     ap.add_argument("--dtype", choices=("float32", "float64"), default="float32")
     ap.add_argument("--peer-steps", type=int, default=6, help="steps for FilterPy (slow)")
     ap.add_argument("--stonesoup-steps", type=int, default=40)
+    ap.add_argument(
+        "--peer-model",
+        choices=("numpy", "jax", "both"),
+        default="both",
+        help="how the peers evaluate the model: NumPy (as their users would), our jitted JAX "
+        "step, or both (the headline keys use NumPy)",
+    )
     a = ap.parse_args(argv)
     if a.dtype == "float64":
         jax.config.update("jax_enable_x64", True)
     dtype = jnp.float32 if a.dtype == "float32" else jnp.float64
     ours, t_ours = bench_ours(a.runs, a.steps, a.reps, dtype)
     ours1, _ = bench_ours(1, a.steps, a.reps, dtype)
-    fp, _ = bench_filterpy(a.peer_steps)
-    ss, _ = bench_stonesoup(a.stonesoup_steps)
+    head = "jax" if a.peer_model == "jax" else "numpy"
+    fp, _ = bench_filterpy(a.peer_steps, head)
+    ss, _ = bench_stonesoup(a.stonesoup_steps, head)
+    extra = {}
+    if a.peer_model == "both":
+        fpj, _ = bench_filterpy(a.peer_steps, "jax")
+        ssj, _ = bench_stonesoup(a.stonesoup_steps, "jax")
+        extra = {
+            "filterpy_jax_model_particle_steps_per_s": fpj,
+            "stonesoup_jax_model_particle_steps_per_s": ssj,
+            "ratio_filterpy_jax_model": ours / fpj,
+            "ratio_stonesoup_jax_model": ours / ssj,
+        }
     res = {
         "ours_particle_steps_per_s": ours,
         "filterpy_particle_steps_per_s": fp,
@@ -218,7 +249,9 @@ def main(argv=None):
         ),
         "platform": jax.default_backend(),
         "dtype": a.dtype,
-        "peers_model_dtype": str(jnp.result_type(float)),
+        "peers_model": head,
+        "peers_model_dtype": "float64" if head == "numpy" else str(jnp.result_type(float)),
+        **extra,
         "members": M,
         "runs": a.runs,
         "steps": a.steps,

@@ -7,9 +7,10 @@ run-steps/s.
 
 Peers, in the same process, on the same closed loop for a short slice (controller on the
 estimate, truth RK4, AHRS/ADS measurements from the truth, then the filter): FilterPy's
-``EnsembleKalmanFilter`` (its predict calls ``fx`` once per member: ``fx`` is our model's RK4
-step jitted for one member) and Stone Soup's ``EnsemblePredictor`` + ``EnsembleUpdater`` (its
-transition gets the whole ensemble: our member-vmapped RK4). The slice has no GPS arrival (the
+``EnsembleKalmanFilter`` (its predict calls ``fx`` once per member) and Stone Soup's
+``EnsemblePredictor`` + ``EnsembleUpdater`` (its transition gets the whole ensemble). Their model
+is the same equations evaluated by NumPy (``dynamics.derivatives_numpy``; ``peer_model="jax"``
+gives them our jitted JAX step instead). The slice has no GPS arrival (the
 peers have no delay compensation); ours fuses everything test 1 has.
 """
 
@@ -80,7 +81,7 @@ def bench_ours(kind: str, *, runs: int, particles: int, steps: int, reps: int) -
 class _PeerLoop:
     """The closed loop around a peer filter: our controller, truth RK4 and AHRS/ADS models."""
 
-    def __init__(self, particles: int):
+    def __init__(self, particles: int, peer_model: str = "numpy"):
         from urbannav.sensors import models as sm
         from urbannav.sensors import noise as sn
         from urbannav.sim.closed_loop import environment
@@ -98,10 +99,25 @@ class _PeerLoop:
         self.P0 = np.asarray(a.P0, float)
         self.Q = np.asarray(a.Q, float)
         self.sensors = [i for i in m.suite if i.type in ("ahrs", "ads")]
-        self.step1 = jax.jit(lambda x, u: integrate.rk4_step(derivatives, x, u, m.dt_s, p))
-        self.stepM = jax.jit(
-            jax.vmap(lambda x, u: integrate.rk4_step(derivatives, x, u, m.dt_s, p), (1, None), 1)
-        )
+        if peer_model == "jax":
+            self.step1 = jax.jit(lambda x, u: integrate.rk4_step(derivatives, x, u, m.dt_s, p))
+            self.stepM = jax.jit(
+                jax.vmap(
+                    lambda x, u: integrate.rk4_step(derivatives, x, u, m.dt_s, p), (1, None), 1
+                )
+            )
+        else:  # the same equations evaluated by NumPy, as the peers' users would write them
+            from urbannav.vehicle.dynamics import derivatives_numpy
+            from urbannav.vehicle.params import aircraft
+
+            p_np = aircraft(s.vehicle.params, **s.vehicle.overrides)
+
+            def np_step(x, u):
+                x, u = np.asarray(x, float), np.asarray(u, float)
+                return integrate.rk4_step(derivatives_numpy, x, u, m.dt_s, p_np)
+
+            self.step1 = np_step
+            self.stepM = np_step  # component-wise code: a (12, M) ensemble is a batch
         self.ctrl = jax.jit(lambda k, xh: guidance.control(a.x_cmd[k], a.u_ff[k], a.K[k], xh, p))
         key = jax.random.PRNGKey(0)
 
@@ -234,6 +250,7 @@ def run_bench(
     reps: int = 3,
     peer_steps: int = 20,
     peers: bool = True,
+    peer_model: str = "numpy",
 ) -> dict[str, Any]:
     """All figures of ``urbannav bench`` (see module docstring)."""
     dev = jax.devices()[0]
@@ -261,7 +278,8 @@ def run_bench(
                 "(or pass --no-peers)",
                 field="bench",
             ) from None
-        loop = _PeerLoop(particles)
+        loop = _PeerLoop(particles, peer_model)
+        out["peers_model"] = peer_model
         fp = bench_filterpy(loop, peer_steps)
         ss = bench_stonesoup(loop, max(peer_steps, 20))
         out["filterpy_particle_steps_per_s"] = fp

@@ -184,3 +184,25 @@ def test_sincos_matches_numpy_to_an_ulp(dtype):
     assert np.asarray(s)[np.nonzero(x == 1e-30)[0][0]] == dtype(1e-30)
     s_bad, c_bad = dynamics.sincos(jnp.asarray([np.nan, np.inf, -np.inf], dtype))
     assert np.all(np.isnan(np.asarray(s_bad))) and np.all(np.isnan(np.asarray(c_bad)))
+
+
+def test_numpy_evaluation_is_the_same_model(ac):
+    """derivatives_numpy (the benchmark peers' model) evaluates the same equations."""
+    import numpy as np
+
+    from urbannav.vehicle.dynamics import derivatives_numpy
+
+    rng = np.random.default_rng(3)
+    base = np.array([5, 0, 75, 30, 0.0893, 0.01, 0.05, 0.0893, 0.02, 0.01, 0.02, -0.01])
+    X = base[:, None] + rng.normal(size=(12, 40)) * np.array([1, 1, 1, 2] + [0.05] * 8)[:, None]
+    u = np.array([0.01, -0.2, 0.01, 20.0])
+    got = derivatives_numpy(X, u, ac)
+    want = np.stack([np.asarray(dynamics.derivatives(X[:, i], u, ac)) for i in range(40)], axis=1)
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    wind = np.array([2.0, -1.0, 0.5])
+    np.testing.assert_allclose(
+        derivatives_numpy(X[:, 0], u, ac, wind),
+        np.asarray(dynamics.derivatives(X[:, 0], u, ac, wind)),
+        rtol=1e-12,
+        atol=1e-12,
+    )

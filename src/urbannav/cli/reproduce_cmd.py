@@ -40,11 +40,20 @@ def register(app: typer.Typer) -> None:
         steps: int = typer.Option(400, "--steps", min=2, help="closed-loop steps per timed call"),
         reps: int = typer.Option(3, "--reps", min=1),
         no_peers: bool = typer.Option(False, "--no-peers", help="skip FilterPy and Stone Soup"),
+        peer_model: str = typer.Option(
+            "numpy", "--peer-model", help="numpy (as the peers' users write it) | jax"
+        ),
     ) -> None:
         """End-to-end closed-loop throughput (ENKF particle-steps/s, EKF run-steps/s) vs peers."""
         from urbannav.bench import run_bench
 
-        res = run_bench(particles=particles, steps=steps, reps=reps, peers=not no_peers)
+        if peer_model not in ("numpy", "jax"):
+            from urbannav.errors import InputError
+
+            raise InputError("must be numpy or jax", field="--peer-model", value=peer_model)
+        res = run_bench(
+            particles=particles, steps=steps, reps=reps, peers=not no_peers, peer_model=peer_model
+        )
         if as_json:
             typer.echo(json.dumps(res, indent=2))
             return

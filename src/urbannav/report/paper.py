@@ -32,7 +32,7 @@ from urbannav.config import Scenario, load_scenario
 from urbannav.errors import InputError
 from urbannav.report import conclusions, figures, tables
 from urbannav.report.published import COLUMNS, TABLE_OF_TEST
-from urbannav.results.store import check_writable, provenance
+from urbannav.results.store import check_writable, move_into_place, provenance
 from urbannav.sim.api import run_study
 from urbannav.sim.model import build_model
 from urbannav.sim.runners import RunnerCache, pad_cities
@@ -154,13 +154,7 @@ def reproduce(
             **provenance(),
         }
         (tmp / "manifest.json").write_text(json.dumps(man, indent=2, default=str))
-        if out.exists():
-            old = out.parent / f".{out.name}.old-{uuid.uuid4().hex[:8]}"
-            out.rename(old)
-            tmp.rename(out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(out)
+        move_into_place(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -112,17 +112,23 @@ def write_result(
         (tmp / MANIFEST_NAME).write_text(json.dumps(man, indent=2, sort_keys=True, default=str))
         for name, data in (extra_files or {}).items():
             (tmp / name).write_bytes(data)
-        if out.exists():
-            old = out.parent / f".{out.name}.old-{uuid.uuid4().hex[:8]}"
-            out.rename(old)
-            tmp.rename(out)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(out)
+        move_into_place(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return out
+
+
+def move_into_place(tmp: Path, out: Path) -> None:
+    """Rename the complete folder ``tmp`` to ``out``; an existing ``out`` is moved aside first
+    and removed only after the rename, so a failure never leaves neither."""
+    if out.exists():
+        old = out.parent / f".{out.name}.old-{uuid.uuid4().hex[:8]}"
+        out.rename(old)
+        tmp.rename(out)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        tmp.rename(out)
 
 
 def read_result(out_dir: str | Path) -> xr.Dataset:

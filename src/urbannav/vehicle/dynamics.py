@@ -112,12 +112,33 @@ def inertia_constants(params: AircraftParams) -> tuple:
     return g1, g2, g3, g4, g5, g6, g7, g8
 
 
-def _cl_static(alpha, sa, ca, params):
-    blend = 1.0 - jax.nn.sigmoid(params.M_stall * (params.alpha0_rad - alpha)) * jax.nn.sigmoid(
+class _Ops:
+    """The array operations the equations use: JAX's, or NumPy's for the peers' model."""
+
+    def __init__(self, xp, sincos_, sigmoid):
+        self.xp, self.sincos, self.sigmoid = xp, sincos_, sigmoid
+
+
+def _np_sigmoid(z):
+    import numpy as np
+
+    return 0.5 * (1.0 + np.tanh(0.5 * z))
+
+
+def _np_sincos(a):
+    import numpy as np
+
+    return np.sin(a), np.cos(a)
+
+
+def _cl_static(alpha, sa, ca, params, ops=None):
+    sig = jax.nn.sigmoid if ops is None else ops.sigmoid
+    sign = jnp.sign if ops is None else ops.xp.sign
+    blend = 1.0 - sig(params.M_stall * (params.alpha0_rad - alpha)) * sig(
         params.M_stall * (params.alpha0_rad + alpha)
     )
     linear = params.CL0 + params.CL_alpha * alpha
-    plate = 2.0 * jnp.sign(alpha) * sa * sa * ca
+    plate = 2.0 * sign(alpha) * sa * sa * ca
     return (1.0 - blend) * linear + blend * plate
 
 
@@ -140,7 +161,26 @@ def derivatives(x, u, params: AircraftParams, wind_ned=None):
     x = x.astype(dt)
     u = jnp.asarray(u, dt)
     P = jax.tree.map(lambda v: jnp.asarray(v, dt), params)
+    w = None if wind_ned is None else jnp.asarray(wind_ned, dt)
+    return _equations(x, u, P, w, _Ops(jnp, sincos, jax.nn.sigmoid))
 
+
+def derivatives_numpy(x, u, params: AircraftParams, wind_ned=None):
+    """The same equations evaluated with NumPy (float64), for peer libraries that call a NumPy
+    model (FilterPy, Stone Soup in the benchmarks). ``x`` may be ``(12,)`` or ``(12, M)``
+    (component-wise code: each row is a batch)."""
+    import numpy as np
+
+    x = np.asarray(x, float)
+    u = np.asarray(u, float)
+    w = None if wind_ned is None else np.asarray(wind_ned, float)
+    return _equations(x, u, params, w, _Ops(np, _np_sincos, _np_sigmoid))
+
+
+def _equations(x, u, P, wind_ned, ops):
+    """Eqs. of the module docstring for state rows ``x[i]`` and inputs ``u[j]``."""
+    xp = ops.xp
+    sincos_ = ops.sincos
     V = x[3]
     alpha = x[4]
     beta = x[5]
@@ -155,11 +195,11 @@ def derivatives(x, u, params: AircraftParams, wind_ned=None):
     dr = u[2]
     ft = u[3]
 
-    sa, ca = sincos(alpha)
-    sb, cb = sincos(beta)
-    sphi, cphi = sincos(phi)
-    sth, cth = sincos(theta)
-    spsi, cpsi = sincos(psi)
+    sa, ca = sincos_(alpha)
+    sb, cb = sincos_(beta)
+    sphi, cphi = sincos_(phi)
+    sth, cth = sincos_(theta)
+    spsi, cpsi = sincos_(psi)
     inv_v = 1.0 / V
     inv_cth = 1.0 / cth
 
@@ -175,7 +215,7 @@ def derivatives(x, u, params: AircraftParams, wind_ned=None):
     vp_b = k_b * P.b_m * V * p
     vr_b = k_b * P.b_m * V * r
 
-    cl_static = _cl_static(alpha, sa, ca, P)
+    cl_static = _cl_static(alpha, sa, ca, P, ops)
     lift = qbar * (cl_static + P.CL_delta_e * de) + P.CL_q * vq_c
     drag = qbar * (P.CD0 + P.CD_alpha * alpha + P.CD_delta_e * de) + P.CD_q * vq_c
     side = (
@@ -235,13 +275,13 @@ def derivatives(x, u, params: AircraftParams, wind_ned=None):
     n_dot = fwd * cpsi - v_c * spsi
     e_dot = fwd * spsi + v_c * cpsi
     if wind_ned is not None:
-        w = jnp.asarray(wind_ned, dt)
+        w = wind_ned
         n_dot = n_dot + w[0]
         e_dot = e_dot + w[1]
         down = down + w[2]
     h_dot = -down
 
-    return jnp.stack(
+    return xp.stack(
         [
             n_dot,
             e_dot,
