@@ -105,24 +105,24 @@ def _env_figures(out: Path) -> list[str]:
     from urbannav.city.paths import path_from_spec
     from urbannav.city.render import render
 
-    made = []
-    render(preset("realistic"), out / "fig6_realistic_city.png", title="Realistic city (Fig. 6)")
-    made.append("fig6_realistic_city.png")
-    render(
-        preset("high-canyon"),
-        out / "fig10_canyon.png",
-        path=path_from_spec("centreline:75"),
-        title="High canyon, constant 75 m (Fig. 10)",
-    )
-    made.append("fig10_canyon.png")
-    render(
-        preset("realistic"),
-        out / "fig11_realistic_path.png",
-        path=path_from_spec("sinusoid-down:75"),
-        title="Realistic city, sinusoid down from 75 m (Fig. 11)",
-    )
-    made.append("fig11_realistic_path.png")
-    return made
+    figs = [
+        ("fig6_realistic_city.png", "realistic", None, "Realistic city (Fig. 6)"),
+        (
+            "fig10_canyon.png",
+            "high-canyon",
+            "centreline:75",
+            "High canyon, constant 75 m (Fig. 10)",
+        ),
+        (
+            "fig11_realistic_path.png",
+            "realistic",
+            "sinusoid-down:75",
+            "Realistic city, sinusoid down from 75 m (Fig. 11)",
+        ),
+    ]
+    for name, city, path, title in figs:
+        render(preset(city), out / name, path=path and path_from_spec(path), title=title)
+    return [f[0] for f in figs]
 
 
 def reproduce(
