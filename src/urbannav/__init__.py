@@ -8,4 +8,12 @@ __version__ = "0.1.0"
 
 from urbannav.config import Scenario, load_scenario  # noqa: E402
 
-__all__ = ["Scenario", "__version__", "load_scenario"]
+
+def sweep(study, **kwargs):
+    """Run a trade study (see :func:`urbannav.sweeps.execute.sweep`); returns the Dataset."""
+    from urbannav.sweeps.execute import sweep as _sweep
+
+    return _sweep(study, **kwargs)
+
+
+__all__ = ["Scenario", "__version__", "load_scenario", "sweep"]

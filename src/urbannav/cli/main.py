@@ -48,6 +48,9 @@ def _register(app: typer.Typer) -> None:
     from urbannav.cli import reproduce_cmd
 
     reproduce_cmd.register(app)
+    from urbannav.cli import sweep_cmd
+
+    sweep_cmd.register(app)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -56,6 +56,19 @@ def _save_chunk(path: Path, rec: dict[str, np.ndarray]) -> None:
     tmp.rename(path)
 
 
+def compute_runs(
+    runner: Callable, model: Model, seed: int, start: int, stop: int
+) -> dict[str, np.ndarray]:
+    """Runs ``start..stop-1`` of ``model`` (Record fields, leading axis ``stop - start``), in
+    micro-batches of :data:`MICRO_BATCH`; the same arrays whatever ``start`` and ``stop``."""
+    n = stop - start
+    pieces = []
+    for b0 in range(start, stop, MICRO_BATCH):
+        out: Record = runner(model.arrays, run_keys(seed, b0, b0 + MICRO_BATCH))
+        pieces.append({k: np.asarray(v) for k, v in out._asdict().items() if v is not None})
+    return {k: np.concatenate([p[k] for p in pieces])[:n] for k in pieces[0]}
+
+
 def simulate(
     model: Model,
     *,
@@ -104,12 +117,7 @@ def simulate(
             with np.load(f) as z:
                 rec = {k: z[k] for k in z.files}
         else:
-            n = stop - start
-            pieces = []
-            for b0 in range(start, stop, MICRO_BATCH):
-                out: Record = runner(model.arrays, run_keys(seed, b0, b0 + MICRO_BATCH))
-                pieces.append({k: np.asarray(v) for k, v in out._asdict().items() if v is not None})
-            rec = {k: np.concatenate([p[k] for p in pieces])[:n] for k in pieces[0]}
+            rec = compute_runs(runner, model, seed, start, stop)
             if f is not None:
                 _save_chunk(f, rec)
         parts.append(rec)

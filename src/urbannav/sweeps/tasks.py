@@ -1,0 +1,90 @@
+"""Tasks of a study: one point x one chunk of runs, computed wherever an executor puts them.
+
+A task is a plain dict (picklable, small): the point's resolved scenario as TOML text, the
+folder its relative paths refer to, the run range and whether JAX runs in 64-bit. Run ``i`` of a
+point uses the key ``fold_in(PRNGKey(seed), i)`` in micro-batches of fixed shape
+(:func:`urbannav.sim.montecarlo.compute_runs`), so a task's arrays are the same in this process
+or on any Dask worker, and whatever the chunking.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from typing import Any
+
+import numpy as np
+
+#: Record fields a study keeps per run (the sensor-indexed ones differ between points).
+RUN_FIELDS = ("truth", "estimate", "std", "nees", "alt_class", "sl_class")
+
+
+def task_key(fingerprint: str, index: tuple[int, ...], start: int) -> str:
+    """A stable, unique name of a task (Dask key, log entry)."""
+    return f"urbannav-{fingerprint[:12]}-" + "-".join(str(i) for i in index) + f"-r{start}"
+
+
+def make_payload(scenario_toml: str, base_dir: str, start: int, stop: int, x64: bool) -> dict:
+    """What a worker needs for one task."""
+    return {
+        "scenario_toml": scenario_toml,
+        "base_dir": base_dir,
+        "start": int(start),
+        "stop": int(stop),
+        "x64": bool(x64),
+    }
+
+
+class TaskCache:
+    """Built models and compiled closed loops of one process, reused across its tasks."""
+
+    def __init__(self) -> None:
+        from urbannav.sim.runners import RunnerCache
+
+        self.models: dict[str, Any] = {}
+        self.runners: dict[bool, RunnerCache] = {}
+
+    def model(self, toml_text: str, base_dir: str, x64: bool):
+        from urbannav.config import scenario_from_dict
+        from urbannav.sim.model import build_city, build_model
+
+        key = hashlib.sha256(f"{x64}|{base_dir}|{toml_text}".encode()).hexdigest()
+        if key not in self.models:
+            import tomllib
+
+            s = scenario_from_dict(tomllib.loads(toml_text))
+            self.models[key] = build_model(s, city=build_city(s, base_dir))
+        return self.models[key]
+
+    def runner(self, model, x64: bool):
+        from urbannav.sim.runners import RunnerCache
+
+        return self.runners.setdefault(x64, RunnerCache()).get(model)
+
+
+def compute_task(payload: dict, cache: TaskCache | None = None) -> dict[str, np.ndarray]:
+    """Runs ``start..stop-1`` of the payload's scenario: ``RUN_FIELDS`` arrays, leading axis
+    ``stop - start``."""
+    import jax
+
+    from urbannav.sim.montecarlo import compute_runs
+
+    if bool(jax.config.jax_enable_x64) != payload["x64"]:
+        jax.config.update("jax_enable_x64", payload["x64"])
+    cache = cache if cache is not None else TaskCache()
+    model = cache.model(payload["scenario_toml"], payload["base_dir"], payload["x64"])
+    runner = cache.runner(model, payload["x64"])
+    seed = model.scenario.montecarlo.seed
+    rec = compute_runs(runner, model, seed, payload["start"], payload["stop"])
+    return {k: rec[k] for k in RUN_FIELDS}
+
+
+def dask_task(payload: dict) -> dict[str, np.ndarray]:
+    """:func:`compute_task` on a Dask worker, with a cache kept on the worker object."""
+    from distributed import get_worker
+
+    w = get_worker()
+    cache = getattr(w, "_urbannav_task_cache", None)
+    if cache is None:
+        cache = TaskCache()
+        w._urbannav_task_cache = cache
+    return compute_task(payload, cache)
