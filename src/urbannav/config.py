@@ -247,6 +247,11 @@ class FilterSection(_Strict):
         "paper", description="paper: sample P_zz of perturbed observations (Eqs. B1-B2)"
     )
     inflation: float = Field(1.0, ge=1.0, description="multiplicative ensemble inflation")
+    localization: Literal["none", "position"] = Field(
+        "none",
+        description="ENKF: 'position': sensors that measure no horizontal position may not "
+        "update x_N, x_E (against ensemble collapse; not in the paper)",
+    )
 
     @field_validator("process_noise_diag")
     @classmethod

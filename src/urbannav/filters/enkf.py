@@ -19,7 +19,10 @@ Analysis (Eqs. 17-18, perturbed observations after Gillijns et al. 2006), measur
   whitened measurement ``L⁻¹ z`` (``L Lᵀ = R``): for each scalar, mean ``x̄ += k (z_j − h̄_j)``,
   anomalies ``E −= α k (h_j − h̄_j)`` with ``α = 1/(1 + √(1/(s²+1)))``. No random numbers.
 
-Optional multiplicative inflation ``λ`` scales the prior anomalies: ``E ← λ E``.
+Optional multiplicative inflation ``λ`` scales the prior anomalies: ``E ← λ E``. Optional
+localisation ``gain_mask (n,)`` zeroes the gain rows of states a measurement may not update
+(``K ← diag(mask) K``): the cure for the collapse that sample correlations of order
+``1/sqrt(M)`` cause in states no sensor measures (see ``docs/sweeps.md``).
 Every analysis is masked by ``valid`` (unchanged ensemble, NaN innovation/NIS when False).
 """
 
@@ -309,13 +312,16 @@ def analysis(
     H=None,
     sigma=None,
     inflation: float = 1.0,
+    gain_mask=None,
 ) -> tuple[EnKFState, AnalysisInfo]:
     """Analysis step (Eqs. 17-18, B1-B2) with measurement ``z (m,)``.
 
     ``idx`` static tuple of measured indices within a block or ``H (m, nx)``; ``R (m, m)`` or
     ``sigma (m,)``; ``valid`` traced bool; ``key`` PRNG key (unused by ``"sqrt"``); ``slot``
     None or clone slot (int, static or traced); ``variant`` in ``VARIANTS`` (static);
-    ``inflation`` multiplicative factor on the prior anomalies (1 = none).
+    ``inflation`` multiplicative factor on the prior anomalies (1 = none); ``gain_mask``
+    ``(n,)`` 0/1 per augmented row (localisation: rows with 0 are not updated, ``K <- diag(mask)
+    K``; stochastic variants only).
     Returns ``(state, AnalysisInfo(innovation (m,), nis (), K (n, m)))``.
     """
     idx, H, noise = _split_obs(idx, R, H, sigma)
@@ -335,11 +341,15 @@ def analysis(
     z = jnp.asarray(z, dtype)
     z = jnp.where(valid, z, jnp.zeros_like(z))
     if variant == "sqrt":
+        if gain_mask is not None:
+            raise ValueError("gain_mask (localisation) needs a stochastic variant")
         X_new, K, nu, S = _sqrt_analysis(state, X, z, idx, H, Rm, slot)
     else:
         if key is None:
             raise ValueError(f"variant {variant!r} needs a PRNG key")
         K, Nmem, nu, S = _gain_parts(state, X, z, idx, H, Rm, key, slot, variant, sig)
+        if gain_mask is not None:
+            K = K * jnp.asarray(gain_mask, dtype)[:, None]
         X_new = X + K @ Nmem
     nis = linalg.quad_inv(nu, S)
     nan = jnp.asarray(jnp.nan, dtype)

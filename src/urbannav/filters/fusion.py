@@ -151,6 +151,7 @@ def make_filter(
     inflation: float = 1.0,
     draw_initial: bool = True,
     record_gain: bool = False,
+    localize: tuple[int, ...] = (),
 ) -> Filter:
     """Build the filter step for the engine.
 
@@ -164,6 +165,8 @@ def make_filter(
     ``record_gain`` (ENKF only): report per sensor the Frobenius norm of the closed-form gain
     (``enkf.closed_form_gain``: the forecast ensemble's sample covariance, exact R) minus the
     gain the analysis applied (Eqs. B1-B2), for Appendix B.
+    ``localize`` (ENKF only): state indices (e.g. ``(0, 1)``, horizontal position) that a sensor
+    measuring none of them may not update, in every block (``enkf.analysis``'s ``gain_mask``).
 
     Returns a :class:`Filter`: ``init(key, x0 (nx,), P0 (nx, nx)) -> fstate``;
     ``step(fstate, u (nu,), k (int scalar, unbatched), arrivals, key) -> (fstate, FilterInfo)``
@@ -185,6 +188,22 @@ def make_filter(
         total += c
     M = int(particles)
     mod = ekf if kind == "ekf" else enkf
+    localize = tuple(int(i) for i in localize)
+    if localize and kind != "enkf":
+        raise InputError("localisation is for the ENKF", field="kind", value=kind)
+    if localize and variant == "sqrt":
+        raise InputError(
+            "localisation needs a stochastic ENKF variant", field="variant", value=variant
+        )
+    masks = []
+    for s in sensors:
+        if localize and not set(localize) & {int(j) for j in s.idx}:
+            mk = np.ones(nx * (1 + total))
+            for b in range(1 + total):
+                mk[[b * nx + i for i in localize]] = 0.0
+            masks.append(mk)
+        else:
+            masks.append(None)
     Q_fore = _diagonal_if_diagonal(Q) if kind == "enkf" else Q
 
     def init(key, x0, P0):
@@ -196,11 +215,20 @@ def make_filter(
             return ekf.init(x0, P0, total)
         return enkf.init(key, x0, P0, M, total)
 
-    def _fuse(fs, z, sigma, valid, key, slot, idx):
+    def _fuse(fs, z, sigma, valid, key, slot, idx, mask):
         if kind == "ekf":
             return ekf.update(fs, z, idx, sigma, valid, slot=slot)
         return enkf.analysis(
-            fs, z, idx, sigma, valid, key, slot=slot, variant=variant, inflation=inflation
+            fs,
+            z,
+            idx,
+            sigma,
+            valid,
+            key,
+            slot=slot,
+            variant=variant,
+            inflation=inflation,
+            gain_mask=mask,
         )
 
     def step(fstate, u, k, arrivals, key):
@@ -225,10 +253,19 @@ def make_filter(
             else:
                 slot = None
 
-            def fuse(fs, z=z, sigma=sigma, valid=valid, kk=keys[1 + i], slot=slot, idx=idx_i):
+            def fuse(
+                fs,
+                z=z,
+                sigma=sigma,
+                valid=valid,
+                kk=keys[1 + i],
+                slot=slot,
+                idx=idx_i,
+                mask=masks[i],
+            ):
                 if slot is not None:  # a slot never filled (acquired before the start) is skipped
                     valid = jnp.logical_and(valid, fs.occupied[slot])
-                out, inf = _fuse(fs, z, sigma, valid, kk, slot, idx)
+                out, inf = _fuse(fs, z, sigma, valid, kk, slot, idx, mask)
                 if slot is not None:
                     out = mod.release(out, slot)
                 gains = ()

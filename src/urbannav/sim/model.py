@@ -235,6 +235,7 @@ def build_model(
         mode=mode,
         inflation=f.inflation,
         record_gain=record_gain,
+        localize=(0, 1) if (f.kind == "enkf" and f.localization == "position") else (),
     )
 
     def cast(a):

@@ -30,6 +30,7 @@ def structure_key(model: Model) -> tuple:
         int(f.particles) if f.kind == "enkf" else 0,
         f.enkf_variant,
         float(f.inflation),
+        f.localization,
         model.n_steps,
         model.record_every,
         float(model.dt_s),

@@ -163,6 +163,7 @@ def sweep(
         )
 
     own_cluster = own_client = None
+    executor = "in-process"
     try:
         if client is None and scheduler is not None:
             from distributed import Client
@@ -180,6 +181,7 @@ def sweep(
 
             own_cluster = local_cluster(workers, host)
             client = own_client = Client(own_cluster)
+        executor = _executor_name(client, workers)
         if client is not None and log is not None:
             log(f"dask scheduler {client.scheduler.address}; dashboard {client.dashboard_link}")
         if client is None:
@@ -204,7 +206,7 @@ def sweep(
         complete=complete,
         elapsed_s=elapsed,
         failed_tasks=failed,
-        executor=_executor_name(client, workers),
+        executor=executor,
     )
     ds.attrs["failed_tasks"] = json.dumps(failed)
     ds.attrs["elapsed_s"] = elapsed
