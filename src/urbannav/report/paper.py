@@ -51,13 +51,16 @@ class Scale(NamedTuple):
     gain_particles: tuple[int, ...]
     gain_duration_s: float
     duration_s: float = 20.0  #: flight time of the matrix (Table 7: 20 s)
+    #: studies of different structure run side by side (one compiles while another runs);
+    #: 1 at paper scale so that each study's wall time is its own
+    threads: int = 1
 
 
 SCALES = {
-    "quick": Scale("quick", 16, 8, 200, 8, (300, 3000), 3.0),
+    "quick": Scale("quick", 16, 8, 200, 8, (300, 3000), 3.0, threads=2),
     "paper": Scale("paper", 500, 500, 1000, 100, (500, 1000, 5000, 10000), 20.0),
     #: the whole pipeline in seconds of flight, for tests (not a reproduction)
-    "smoke": Scale("smoke", 8, 8, 20, 8, (20, 40), 0.5, duration_s=2.0),
+    "smoke": Scale("smoke", 8, 8, 20, 8, (20, 40), 0.5, duration_s=2.0, threads=2),
 }
 
 
@@ -143,6 +146,7 @@ def reproduce(
     tmp.mkdir()
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
+    prov = provenance()  # the code that runs: taken now, not hours later at the end
     try:
         results, sinus, gain = _run_all(sc, tmp, timings, log)
         _write_outputs(sc, tmp, results, sinus, gain, timings, log)
@@ -151,7 +155,7 @@ def reproduce(
             "kind": "urbannav.reproduce",
             "scale": sc._asdict(),
             "timings_s": timings,
-            **provenance(),
+            **prov,
         }
         (tmp / "manifest.json").write_text(json.dumps(man, indent=2, default=str))
         move_into_place(tmp, out)
@@ -172,7 +176,6 @@ def _run_all(sc: Scale, tmp: Path, timings: dict[str, float], log):
     from urbannav.sim.gain_study import gain_study
 
     sdir = scenario_dir()
-    cache = RunnerCache()
     jobs: list[tuple[str, str, Scenario]] = []
     for t in TESTS:
         for col in COLUMNS:
@@ -201,28 +204,58 @@ def _run_all(sc: Scale, tmp: Path, timings: dict[str, float], log):
         for k, c in zip(members, padded, strict=True):
             m = models[k]
             models[k] = m._replace(arrays=m.arrays._replace(city=c))
-    results: dict[str, dict[str, xr.Dataset]] = {}
-    for t, col, s in jobs:
+    scenarios = {(t, c): s for t, c, s in jobs}
+
+    def run_group(members: list[tuple[str, str]]) -> list[tuple[str, str, xr.Dataset, float]]:
+        # one structure per group: one compiled closed loop, reused by its studies in turn
+        group_cache = RunnerCache()
+        done = []
+        for t, col in members:
+            t0 = time.perf_counter()
+            ds = run_study(
+                scenarios[(t, col)],
+                tmp / "runs" / f"{t}_{col}",
+                cache=group_cache,
+                model=models[(t, col)],
+            )
+            el = time.perf_counter() - t0
+            xn, xe = tables.final_rms(ds)
+            log(f"{t} {col}: RMS x_N {xn:.2f} m, x_E {xe:.2f} m ({el:.1f} s)")
+            done.append((t, col, ds, el))
+        return done
+
+    def run_gain() -> tuple[dict, float]:
         t0 = time.perf_counter()
-        ds = run_study(s, tmp / "runs" / f"{t}_{col}", cache=cache, model=models[(t, col)])
-        timings[f"{t}_{col}"] = time.perf_counter() - t0
+        g = gain_study(
+            load_scenario(sdir / "test1.toml"),
+            particles=sc.gain_particles,
+            runs=sc.gain_runs,
+            duration_s=sc.gain_duration_s,
+        )
+        el = time.perf_counter() - t0
+        log(f"appendix B: {el:.1f} s")
+        return g, el
+
+    # Groups are independent (own compiled program, own keys): with ``sc.threads`` > 1 one
+    # group compiles while another runs; the results are the same in any order.
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(max_workers=sc.threads) as pool:
+        gain_future = pool.submit(run_gain)
+        futures = [pool.submit(run_group, members) for members in groups.values()]
+        finished = [x for f in futures for x in f.result()]
+        gain, timings["appendix_b"] = gain_future.result()
+    results: dict[str, dict[str, xr.Dataset]] = {}
+    by_key = {(t, col): (ds, el) for t, col, ds, el in finished}
+    for t, col, _ in jobs:  # the matrix order, whatever order the groups finished in
+        ds, el = by_key[(t, col)]
+        timings[f"{t}_{col}"] = el
         results.setdefault(t, {})[col] = ds
-        xn, xe = tables.final_rms(ds)
-        log(f"{t} {col}: RMS x_N {xn:.2f} m, x_E {xe:.2f} m ({timings[f'{t}_{col}']:.1f} s)")
     sinus = {
         "sinusoid up": results["test5"]["ekf_delay"],
         "sinusoid down": results["test6"]["ekf_delay"],
         "constant 75 m": results["constant75"]["ekf_delay"],
     }
-    t0 = time.perf_counter()
-    gain = gain_study(
-        load_scenario(sdir / "test1.toml"),
-        particles=sc.gain_particles,
-        runs=sc.gain_runs,
-        duration_s=sc.gain_duration_s,
-    )
-    timings["appendix_b"] = time.perf_counter() - t0
-    log(f"appendix B: {timings['appendix_b']:.1f} s")
     return results, sinus, gain
 
 
