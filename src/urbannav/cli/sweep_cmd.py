@@ -57,6 +57,7 @@ def register(app: typer.Typer) -> None:
             raise InputError(
                 "give --workers or --scheduler, not both", field="--workers", value=workers
             )
+        # sweep() checks these too; here they fail before the progress bar draws a line
         if workers is not None and workers < 1:
             raise InputError("must be at least 1", field="--workers", value=workers)
         st = load_study(study, runs=runs)

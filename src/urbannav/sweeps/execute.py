@@ -116,6 +116,8 @@ def sweep(
     """
     import jax
 
+    if workers is not None and workers < 1:  # before the folder is created
+        raise InputError("must be at least 1", field="--workers", value=workers)
     st, text = _as_study(study, runs)
     fp = store.fingerprint(st)
     tmpdir = None
@@ -175,8 +177,6 @@ def sweep(
                     f"cannot reach the scheduler: {ex}", field="--scheduler", value=scheduler
                 ) from None
         elif client is None and workers is not None:
-            if workers < 1:
-                raise InputError("must be at least 1", field="--workers", value=workers)
             from distributed import Client
 
             own_cluster = local_cluster(workers, host)

@@ -105,11 +105,7 @@ def plot_lines(
     title: str | None = None,
 ) -> Path:
     """Metric against axis ``x``, one line per value of ``lines``; saved as PNG at ``out``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     keep = [x] + ([lines] if lines else [])
     da = select(ds, metric, state=state, sel=dict(sel or {}), keep=keep)
     pos, ticks, numeric = _positions(ds[x])
@@ -128,12 +124,7 @@ def plot_lines(
     ax.set_ylabel(_ylabel(metric, state, da))
     ax.grid(True, alpha=0.3)
     ax.set_title(title or _title(ds, sel))
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
-    plt.close(fig)
-    return out
+    return _save(plt, fig, out)
 
 
 def plot_heatmap(
@@ -148,11 +139,7 @@ def plot_heatmap(
     title: str | None = None,
 ) -> Path:
     """Metric over axes ``x`` (columns) and ``y`` (rows), values written in the cells."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     da = select(ds, metric, state=state, sel=dict(sel or {}), keep=[y, x])
     v = da.values
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
@@ -166,6 +153,19 @@ def plot_heatmap(
     ax.set_ylabel(y)
     fig.colorbar(im, ax=ax, label=_ylabel(metric, state, da))
     ax.set_title(title or _title(ds, sel))
+    return _save(plt, fig, out)
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(plt, fig, out: str | Path) -> Path:
     fig.tight_layout()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)

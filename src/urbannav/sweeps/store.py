@@ -40,6 +40,16 @@ MANIFEST_NAME = "manifest.json"
 STUDY_COPY = "study.toml"
 
 _INT_FIELDS = ("alt_class", "sl_class")
+_STATE_FIELDS = ("truth", "estimate", "std")
+
+
+def _run_dims(study: Study, name: str) -> list[str]:
+    """Dimensions of a per-run variable: the axes, ``run``, ``time`` (and ``state``)."""
+    return (
+        [a.name for a in study.axes]
+        + ["run", "time"]
+        + (["state"] if name in _STATE_FIELDS else [])
+    )
 
 
 def fingerprint(study: Study) -> str:
@@ -82,13 +92,12 @@ def create(out: Path, study: Study, study_text: str, fp: str) -> None:
     s0 = study.points[0].scenario
     n_time = s0.n_steps // s0.output.record_every_steps + 1
     dt_rec = s0.output.record_every_steps * s0.montecarlo.dt_s
-    dims_ax = [a.name for a in study.axes]
     shape_ax = list(study.shape)
     cr = min(study.chunk_runs, study.runs)
     data = {}
     for name in RUN_FIELDS:
-        three = name in ("truth", "estimate", "std")
-        dims = [*dims_ax, "run", "time", *(["state"] if three else [])]
+        three = name in _STATE_FIELDS
+        dims = _run_dims(study, name)
         shape = [*shape_ax, study.runs, n_time, *([len(STATE_NAMES)] if three else [])]
         chunks = [1] * len(shape_ax) + [cr, n_time] + ([len(STATE_NAMES)] if three else [])
         if name in _INT_FIELDS:
@@ -183,8 +192,7 @@ def write_task(
     region["run"] = slice(start, stop)
     data = {}
     for name in RUN_FIELDS:
-        three = name in ("truth", "estimate", "std")
-        dims = [a.name for a in study.axes] + ["run", "time"] + (["state"] if three else [])
+        dims = _run_dims(study, name)
         arr = np.asarray(rec[name])
         arr = arr.astype(np.int8) if name in _INT_FIELDS else arr.astype(np.float64)
         data[name] = (dims, arr.reshape((1,) * len(idx) + arr.shape))

@@ -85,7 +85,7 @@ class Axis(BaseModel):
                     raise ValueError("a value must be a number, a string or a boolean")
         if self.labels is not None and len(self.labels) != len(self.values):
             raise ValueError(f"needs {len(self.values)} labels (got {len(self.labels)})")
-        if len({_label_key(v) for v in self.values}) != len(self.values):
+        if len({repr(v) for v in self.values}) != len(self.values):
             raise ValueError("values repeat")
         return self
 
@@ -112,10 +112,6 @@ class Axis(BaseModel):
             ", ".join(f"{p}={v}" for p, v in zip(self.paths or [], row, strict=True))
             for row in self.values
         ]
-
-
-def _label_key(v: Any) -> str:
-    return repr(v)
 
 
 class StudySpec(BaseModel):
@@ -277,7 +273,7 @@ def study_from_dict(
             mc.append(f"montecarlo.chunk_runs={spec.chunk_runs}")
         try:
             raw = apply_sets(base_of(base_path), [*spec.set, *sets, *mc])
-            _check_paths_exist(raw, base_of(base_path), sets, spec)
+            _check_paths_exist(base_of(base_path), sets)
             s = scenario_from_dict(raw)
             check_scenario(s, str(base_path.parent))
         except InputError as err:
@@ -292,9 +288,7 @@ def study_from_dict(
     return Study(spec, file, points)
 
 
-def _check_paths_exist(
-    raw: dict[str, Any], base: dict[str, Any], sets: list[str], spec: StudySpec
-) -> None:
+def _check_paths_exist(base: dict[str, Any], sets: list[str]) -> None:
     """An axis path must name a field of the schema: unknown keys are caught by the schema's
     ``extra=forbid``; this catches a path into a sensor that the base does not have (which would
     silently create a sensor with no type)."""
