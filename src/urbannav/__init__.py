@@ -6,6 +6,7 @@ A Systems Analysis" (2016), with JAX as the numerical core.
 
 __version__ = "0.1.0"
 
+from urbannav.api import read_result, run  # noqa: E402
 from urbannav.config import Scenario, load_scenario  # noqa: E402
 
 
@@ -16,4 +17,4 @@ def sweep(study, **kwargs):
     return _sweep(study, **kwargs)
 
 
-__all__ = ["Scenario", "__version__", "load_scenario", "sweep"]
+__all__ = ["Scenario", "__version__", "load_scenario", "read_result", "run", "sweep"]

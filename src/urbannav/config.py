@@ -17,9 +17,19 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    create_model,
+    field_validator,
+    model_validator,
+)
 
 from urbannav.errors import InputError
+from urbannav.filters import registry as _estimators
+from urbannav.sensors import catalogue as _catalogue
 from urbannav.states import STATE_NAMES
 
 #: Relative tolerance for "a whole number of steps" (duration, sensor periods and delays).
@@ -63,34 +73,6 @@ class CitySection(_Strict):
 
 
 # --------------------------------------------------------------------------- vehicle
-def _state_fields(defaults: Mapping[str, float], *, positive: bool) -> dict[str, Any]:
-    kw = {"gt": 0} if positive else {}
-    return {n: (float | None if n == "h" else float, Field(defaults[n], **kw)) for n in STATE_NAMES}
-
-
-_TABLE8_STATE = {
-    "x_N": 5.0,
-    "x_E": 0.0,
-    "h": None,
-    "V_T": 30.0,
-    "alpha": 0.0893,
-    "beta": 0.0003,
-    "phi": 0.0003,
-    "theta": 0.0893,
-    "psi": 0.0005,
-    "p": 0.0,
-    "q": 0.0,
-    "r": 0.0,
-}
-_TABLE8_SIGMA = {
-    "x_N": 1.0,
-    "x_E": 1.0,
-    "h": 1.0,
-    "V_T": 0.5,
-    **{n: 1.0 * DEG for n in ("alpha", "beta", "phi", "theta", "psi", "p", "q", "r")},
-}
-
-
 class InitialState(_Strict):
     """Initial true state (Table 8). ``h = None`` takes the guidance altitude."""
 
@@ -144,11 +126,55 @@ class VehicleSection(_Strict):
 
 
 # --------------------------------------------------------------------------- guidance
-class GuidanceSection(_Strict):
-    """``[guidance]``: centreline at constant altitude (tests 1-4) or a sinusoid (tests 5-6)."""
+#: A route point: [x_N, x_E], [x_N, x_E, h] (local m) or {x_N, x_E, h?} / {lat, lon, h?}.
+RoutePoint = list[float] | dict[str, float]
 
-    profile: Literal["centreline", "sinusoid"] = "centreline"
-    alt_m: float = Field(..., gt=0, description="(mean) altitude above ground")
+
+class StreetRouteSection(_Strict):
+    """``[guidance] route = {from, to, via, alt_m}``: the shortest path along the city's streets
+    (docs/routes.md); ``alt_m`` constant or one per leg (from -> via[0] -> ... -> to)."""
+
+    from_: RoutePoint = Field(..., alias="from", description="start point on a street")
+    to: RoutePoint = Field(..., description="destination on a street")
+    via: list[RoutePoint] = Field(default_factory=list, description="points passed in order")
+    alt_m: float | list[float] | None = Field(None, description="altitude (per leg); default alt_m")
+    network: Literal["driving", "walking", "all"] = Field(
+        "driving", description="OSM ways used (loaded data)"
+    )
+
+    @field_validator("alt_m")
+    @classmethod
+    def _alts(cls, v):
+        vals = v if isinstance(v, list) else ([] if v is None else [v])
+        if any(not (math.isfinite(a) and a > 0) for a in vals):
+            raise ValueError("altitudes must be finite and > 0")
+        return v
+
+
+class GuidanceSection(_Strict):
+    """``[guidance]``: centreline at constant altitude (tests 1-4), a sinusoid (tests 5-6), or a
+    route (waypoints, or the shortest path along the streets; docs/routes.md)."""
+
+    profile: Literal["centreline", "sinusoid", "route"] = "centreline"
+    alt_m: float = Field(..., gt=0, description="(mean) altitude above ground; route: default h")
+    waypoints: list[RoutePoint] | None = Field(None, description="route: waypoints in order")
+    route: StreetRouteSection | None = Field(None, description="route: along the streets")
+    bank_max_deg: float = Field(30.0, gt=0, lt=80, description="route: bank limit of turns")
+    roll_rate_max_dps: float = Field(45.0, gt=0, description="route: roll rate of turn entries")
+    climb_max_deg: float = Field(5.0, gt=0, le=20, description="route: steepest climb/descent")
+    clearance_m: float = Field(2.0, ge=0, description="route: closest approach to buildings")
+
+    @model_validator(mode="after")
+    def _route_given(self) -> GuidanceSection:
+        if self.profile == "route":
+            if (self.waypoints is None) == (self.route is None):
+                raise ValueError("profile 'route' needs exactly one of 'waypoints' or 'route'")
+            if self.waypoints is not None and len(self.waypoints) < 2:
+                raise ValueError("a route needs at least 2 waypoints")
+        elif self.waypoints is not None or self.route is not None:
+            raise ValueError("waypoints and route need profile = 'route'")
+        return self
+
     airspeed_mps: float = Field(30.0, gt=0)
     east_m: float = Field(0.0, description="centreline east position")
     heading_deg: float = Field(0.0, ge=-360, le=360)
@@ -159,7 +185,6 @@ class GuidanceSection(_Strict):
 
 
 # --------------------------------------------------------------------------- sensors
-SENSOR_TYPES = ("gps", "ahrs", "ads", "imu", "vision", "lte", "gps_imu", "ads_imu")
 
 
 NoiseValue = float | str | list[list[float]]
@@ -175,7 +200,7 @@ class SensorSection(_Strict):
     ``"none"``, ``"alt1"``, ``"alt12"`` or a 3x3 boolean table by [ALT][SL].
     """
 
-    type: str = Field(..., description="sensor type: " + ", ".join(SENSOR_TYPES))
+    type: str = Field(..., description="sensor type: " + ", ".join(_catalogue.sensor_types()))
     rate_hz: float | None = Field(None, gt=0)
     delay_s: float | None = Field(None, ge=0)
     phase_s: float = Field(0.0, ge=0)
@@ -196,12 +221,34 @@ class SensorSection(_Strict):
     pixel_pitch_um: float | None = Field(None, gt=0)
     resolution_px: int | None = Field(None, gt=0)
     frame_rate_hz: float | None = Field(None, gt=0, description="FR of Eq. 6")
+    beacons: list[list[float]] | str | None = Field(
+        None, description='range: beacon positions [[x_N, x_E, h], ...] in m, or "city"'
+    )
+
+    @field_validator("beacons", mode="before")
+    @classmethod
+    def _beacons(cls, v: Any) -> Any:
+        if v is None or isinstance(v, str):
+            if isinstance(v, str) and v != "city":
+                raise ValueError('must be a list of [x_N, x_E, h] (m) or "city"')
+            return v
+        ok = isinstance(v, list) and len(v) > 0
+        ok = ok and all(isinstance(r, list) and len(r) == 3 for r in v)
+        ok = ok and all(
+            isinstance(c, int | float) and not isinstance(c, bool) for r in v for c in r
+        )
+        if not ok:
+            raise ValueError("must be a non-empty list of [x_N, x_E, h] (m)")
+        if not all(math.isfinite(c) for r in v for c in r):
+            raise ValueError("beacon positions must be finite")
+        return v
 
     @field_validator("type")
     @classmethod
     def _known_type(cls, v: str) -> str:
-        if v not in SENSOR_TYPES:
-            raise ValueError(f"unknown sensor type; known: {', '.join(SENSOR_TYPES)}")
+        known = _catalogue.sensor_types()
+        if v not in known:
+            raise ValueError(f"unknown sensor type; known: {', '.join(known)}")
         return v
 
     @field_validator("noise", "filter_noise")
@@ -231,11 +278,14 @@ class SensorSection(_Strict):
 
 
 # --------------------------------------------------------------------------- filter
-class FilterSection(_Strict):
-    """``[filter]``: the estimator of Sec. III.E."""
+class _FilterCommon(_Strict):
+    """``[filter]``: the estimator of Sec. III.E. Besides these common keys, each estimator's
+    own options (``urbannav.filters.<kind>.Options``: e.g. the ENKF's ``particles``, the UKF's
+    ``ukf_alpha``) are keys of this table; they take effect with their ``kind``."""
 
-    kind: Literal["ekf", "enkf"] = "ekf"
-    particles: int = Field(1000, ge=2, description="ensemble members (ENKF)")
+    kind: Literal[_estimators.kinds()] = Field(  # type: ignore[valid-type]
+        "ekf", description="estimator: " + ", ".join(_estimators.kinds())
+    )
     delay_compensation: bool | Literal["naive"] = Field(
         True,
         description="true: stochastic cloning; false: fuse at acquisition (no delay); "
@@ -243,15 +293,6 @@ class FilterSection(_Strict):
     )
     process_noise: float = Field(1e-4, gt=0, description="Q = process_noise * I_12 (Sec. IV.C)")
     process_noise_diag: list[float] | None = Field(None, description="12 diagonal entries of Q")
-    enkf_variant: Literal["paper", "exact-r"] = Field(
-        "paper", description="paper: sample P_zz of perturbed observations (Eqs. B1-B2)"
-    )
-    inflation: float = Field(1.0, ge=1.0, description="multiplicative ensemble inflation")
-    localization: Literal["none", "position"] = Field(
-        "none",
-        description="ENKF: 'position': sensors that measure no horizontal position may not "
-        "update x_N, x_E (against ensemble collapse; not in the paper)",
-    )
 
     @field_validator("process_noise_diag")
     @classmethod
@@ -262,6 +303,32 @@ class FilterSection(_Strict):
             if any(not (math.isfinite(x) and x > 0) for x in v):
                 raise ValueError("entries must be finite and positive")
         return v
+
+    @model_validator(mode="after")
+    def _kind_options(self) -> _FilterCommon:
+        cls = _estimators.options_model(self.kind)
+        try:
+            cls(**{k: getattr(self, k) for k in cls.model_fields})
+        except ValidationError as err:
+            e = err.errors()[0]
+            loc = ".".join(str(p) for p in e.get("loc", ()))
+            msg = e.get("msg", "invalid").removeprefix("Value error, ")
+            raise _CrossFieldError(
+                f"filter.{loc}" if loc else "filter", msg, e.get("input")
+            ) from None
+        return self
+
+    def options(self) -> BaseModel:
+        """The options of this ``kind``'s estimator (its ``Options`` model)."""
+        return _estimators.make_options(self.kind, self.model_dump())
+
+
+FilterSection = create_model(
+    "FilterSection",
+    __base__=_FilterCommon,
+    __doc__=_FilterCommon.__doc__,
+    **{name: (info.annotation, info) for name, (_, info) in _estimators.option_fields().items()},
+)
 
 
 # --------------------------------------------------------------------------- montecarlo, output
@@ -433,17 +500,35 @@ def apply_sets(data: dict[str, Any], sets: Iterable[str]) -> dict[str, Any]:
     out = copy.deepcopy(data)
     for expr in sets:
         keys, value = parse_set(expr)
-        node: Any = out
-        for i, k in enumerate(keys[:-1]):
-            if not isinstance(node, dict):
-                raise InputError(
-                    "is not a table", field=".".join(keys[: i + 1]) + " (--set)", value=node
-                )
-            node = node.setdefault(k, {})
-        if not isinstance(node, dict):
-            raise InputError("is not a table", field=".".join(keys[:-1]) + " (--set)", value=node)
-        node[keys[-1]] = value
+        _set_path(out, keys, value, "--set")
     return out
+
+
+def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """Apply ``{"dotted.path": value}`` overrides (Python values, as ``urbannav.run`` takes them)
+    to a raw scenario mapping, exactly as ``--set path=value`` would (a deep copy is returned)."""
+    import copy
+
+    out = copy.deepcopy(data)
+    for path, value in overrides.items():
+        keys = str(path).strip().split(".")
+        if not str(path).strip() or any(not k for k in keys):
+            raise InputError("override has an empty field path", field="overrides", value=path)
+        _set_path(out, keys, value, "overrides")
+    return out
+
+
+def _set_path(out: dict[str, Any], keys: list[str], value: Any, origin: str) -> None:
+    node: Any = out
+    for i, k in enumerate(keys[:-1]):
+        if not isinstance(node, dict):
+            raise InputError(
+                "is not a table", field=".".join(keys[: i + 1]) + f" ({origin})", value=node
+            )
+        node = node.setdefault(k, {})
+    if not isinstance(node, dict):
+        raise InputError("is not a table", field=".".join(keys[:-1]) + f" ({origin})", value=node)
+    node[keys[-1]] = value
 
 
 def load_scenario(path: str | Path, sets: Iterable[str] = ()) -> Scenario:

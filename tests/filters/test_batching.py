@@ -62,9 +62,8 @@ def _synthetic_run(filt, key, n_steps, step_fn=_nonlinear_step):
 
 @pytest.mark.parametrize("kind", ["ekf", "enkf"])
 def test_jit_vmap_over_100_runs_equals_loop_of_single_runs(kind):
-    filt = make_filter(
-        kind, step_fn=_nonlinear_step, Q=Q_CV, sensors=SENSORS, particles=64, variant="exact-r"
-    )
+    opts = {"particles": 64, "enkf_variant": "exact-r"}  # the EKF ignores the ENKF's options
+    filt = make_filter(kind, step_fn=_nonlinear_step, Q=Q_CV, sensors=SENSORS, options=opts)
     assert filt.n_slots == 2
     keys = jax.random.split(jax.random.key(42), 100)
     single = jax.jit(lambda k: _synthetic_run(filt, k, 30)[1])

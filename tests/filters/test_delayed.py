@@ -19,8 +19,9 @@ from filters_testkit import (
 )
 
 from urbannav.errors import InputError
-from urbannav.filters import delayed, ekf
+from urbannav.filters import ekf
 from urbannav.filters.fusion import FusedSensor, make_filter
+from urbannav.sensors.schedule import Schedule, max_in_flight, slot_of
 
 N = 40
 X0 = np.array([0.0, 0.0, 2.0, 1.0])
@@ -51,7 +52,7 @@ def test_ekf_cloning_equals_kf_fused_at_acquisition(period, delay):
     filt = make_filter(
         "ekf", step_fn=linear_step, Q=Q_CV, sensors=sensors, mode="clone", draw_initial=False
     )
-    assert filt.n_slots == delayed.n_slots_for(period, delay)
+    assert filt.n_slots == max_in_flight(Schedule(period, 0, delay))
     fs0 = filt.init(jax.random.key(0), jnp.asarray(X0), jnp.asarray(P0))
     arrs = arrival_arrays(meas, sensors, sigmas, N)
     _, (info, states) = jax.jit(
@@ -158,15 +159,15 @@ def test_number_of_slots_is_sufficient_and_minimal():
     """Round robin slot j mod c, busy on [k_a, k_a + d): no overlap with c = ceil(d/T), some
     overlap with c - 1 (brute force over the schedule)."""
     for T, d, phase in itertools.product(range(1, 8), range(1, 20), range(3)):
-        c = delayed.n_slots_for(T, d)
+        c = max_in_flight(Schedule(T, phase, d))
         assert c == int(np.ceil(d / T))
 
         assert not _clash(c, T, d, phase)
         if c > 1:
             assert _clash(c - 1, T, d, phase)
-    assert delayed.n_slots_for(10, 0) == 0
+    assert max_in_flight(Schedule(10, 0, 0)) == 0
     # traced slot index matches the static formula
-    sl = jax.jit(lambda k: delayed.slot_of(k, 3, 1, 3))(jnp.arange(1, 30, 3))
+    sl = jax.jit(lambda k: slot_of(Schedule(3, 1, 0), k, 3))(jnp.arange(1, 30, 3))
     np.testing.assert_array_equal(sl, np.arange(10) % 3)
 
 
@@ -188,7 +189,7 @@ def test_clone_copies_state_and_cross_covariance_and_release_marginalises():
 def test_bad_configuration_raises_input_error():
     good = FusedSensor("gps", (0, 1), 100, 0, 10)
     with pytest.raises(InputError):
-        make_filter("ukf", step_fn=linear_step, Q=Q_CV, sensors=(good,))
+        make_filter("bogus", step_fn=linear_step, Q=Q_CV, sensors=(good,))
     with pytest.raises(InputError):
         make_filter("ekf", step_fn=linear_step, Q=Q_CV, sensors=(good,), mode="acquisition")
     with pytest.raises(InputError):

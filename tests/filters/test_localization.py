@@ -79,7 +79,7 @@ def test_localisation_stops_the_collapse_of_an_unmeasured_state():
 
 def test_localisation_is_for_the_stochastic_enkf():
     kw = dict(step_fn=lambda x, u: x, Q=jnp.eye(2), sensors=(FusedSensor("s", (1,), 1),))
-    with pytest.raises(InputError, match="ENKF"):
+    with pytest.raises(InputError, match="not an option of the EKF"):
         make_filter("ekf", localize=(0,), **kw)
     with pytest.raises(InputError, match="stochastic"):
         make_filter("enkf", localize=(0,), variant="sqrt", **kw)

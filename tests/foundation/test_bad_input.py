@@ -32,7 +32,17 @@ CORPUS = {
     "negative_delay": (BASE + "[sensors.g]\ntype = 'gps'\ndelay_s = -0.1\n", "sensors.g.delay_s"),
     "zero_runs": (BASE + "[montecarlo]\nruns = 0\n", "montecarlo.runs"),
     "one_particle": (BASE + "[filter]\nparticles = 1\n", "filter.particles"),
-    "bad_kind": (BASE + "[filter]\nkind = 'ukf'\n", "filter.kind"),
+    "bad_kind": (BASE + "[filter]\nkind = 'pf'\n", "filter.kind"),
+    "range_no_beacons": (BASE + "[sensors.r]\ntype = 'range'\n", "sensors.r.beacons"),
+    "range_nan_beacon": (
+        BASE + "[sensors.r]\ntype = 'range'\nbeacons = [[0.0, nan, 10.0]]\n",
+        "sensors.r.beacons",
+    ),
+    "range_city_without_antennas": (
+        BASE + "[sensors.r]\ntype = 'range'\nbeacons = 'city'\n",
+        "sensors.r.beacons",
+    ),
+    "bad_ukf_alpha": (BASE + "[filter]\nkind = 'ukf'\nukf_alpha = 0.0\n", "filter.ukf_alpha"),
     "impossible_rate": (BASE + "[sensors.g]\ntype = 'gps'\nrate_hz = 3.0\n", "sensors.g.rate_hz"),
     "fraction_steps": (BASE + "[montecarlo]\nduration_s = 0.015\n", "montecarlo"),
     "no_city_source": ("[city]\n[guidance]\nalt_m = 1.0\n", "city"),

@@ -22,6 +22,7 @@ def test_types_and_table1_states():
         "lte",
         "gps_imu",
         "ads_imu",
+        "range",  # not in the paper: ranges to beacons (nonlinear h)
     )
     table1 = {
         "gps": ("x_N", "x_E", "h", "V_T"),

@@ -34,7 +34,13 @@ def test_vmap_struct_of_arrays_and_dtype(ac, level):
     np.testing.assert_allclose(np.asarray(x32)[0], 30.0, rtol=1e-5)
     g32 = f(jnp.asarray(X, jnp.float32), jnp.asarray(level.u, jnp.float32), ac)
     assert g32.dtype == jnp.float32
-    np.testing.assert_allclose(np.asarray(g32), got, rtol=2e-3, atol=2e-3)
+    # float32 rounds at eps32 = 1.2e-7 relative per operation: the derivatives agree with the
+    # float64 ones to a few eps32 of each component's magnitude over the batch (measured: at most
+    # 4.4 eps32, 2.4e-6 absolute); 16 eps32 leaves a factor ~4 and fails at 1e-5 relative.
+    scale = np.abs(got).max(axis=1, keepdims=True)
+    err = np.abs(np.asarray(g32, dtype=float) - got)
+    assert np.all(err <= 16 * np.finfo(np.float32).eps * scale), (err / scale).max()
+    assert err.max() > 0  # really float32, not float64 under another name
 
 
 def test_mirror_symmetry(ac, level):

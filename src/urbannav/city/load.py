@@ -41,10 +41,13 @@ class MissingHeightWarning(UserWarning):
 
 def _parse_number(value) -> float | None:
     """A positive float from a number or text such as ``"12"``, ``"12.5 m"``; else None."""
-    if value is None:
+    if value is None or isinstance(value, bool):
         return None
     if isinstance(value, int | float):
-        v = float(value)
+        try:
+            v = float(value)
+        except OverflowError:  # an integer beyond float range
+            return None
     else:
         m = re.match(r"\s*([-+]?\d+(?:[.,]\d+)?)", str(value))
         if not m:
@@ -161,12 +164,15 @@ def from_lonlat_footprints(
     import shapely
 
     bounds = np.array([g.bounds for g, _ in items])
-    lon0 = 0.5 * (bounds[:, 0].min() + bounds[:, 2].max())
-    lat0 = 0.5 * (bounds[:, 1].min() + bounds[:, 3].max())
-    if not (-180 <= lon0 <= 180 and -90 <= lat0 <= 90):
+    lo, hi = bounds[:, :2].min(axis=0), bounds[:, 2:].max(axis=0)
+    if not (-180 <= lo[0] <= hi[0] <= 180 and -90 <= lo[1] <= hi[1] <= 90):
         raise InputError(
-            "coordinates are not longitude/latitude (give a CRS)", file=source, value=(lon0, lat0)
+            "coordinates are not longitude/latitude (give a CRS)",
+            file=source,
+            value=(*lo.tolist(), *hi.tolist()),
         )
+    lon0 = 0.5 * (lo[0] + hi[0])
+    lat0 = 0.5 * (lo[1] + hi[1])
     proj = _projector(lon0, lat0)
     buildings, missing = [], 0
     for g, h in items:
@@ -177,6 +183,10 @@ def from_lonlat_footprints(
         # shapely works in (x_E, x_N); the model wants (x_N, x_E)
         for fp in _footprints(local):
             buildings.append(Building(fp[:, ::-1].copy(), float(h)))
+    if not buildings:
+        raise InputError(
+            f"no polygon footprint of at least 1 m^2 among {len(items)} geometries", file=source
+        )
     if missing:
         warnings.warn(
             f"{missing} of {len(items)} buildings had no height; used default_height_m={default_height_m:g}",
@@ -196,6 +206,110 @@ def _height_from_props(props: dict, storey_height_m: float) -> float | None:
     return h
 
 
+def _finite_number(v) -> bool:
+    """A JSON number (not a bool) that is finite as a float."""
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        return False
+    try:
+        return math.isfinite(v)
+    except OverflowError:  # an integer beyond float range
+        return False
+
+
+def _check_ring(ring, field: str, file: str) -> None:
+    """A linear ring of RFC 7946: a list of at least 4 [lon, lat(, h)] positions, finite
+    numbers, longitude in [-180, 180], latitude in [-90, 90]."""
+    if not isinstance(ring, list):
+        raise InputError(
+            "must be a list of [lon, lat] positions", field=field, file=file, value=ring
+        )
+    if len(ring) < 4:
+        raise InputError(
+            "a ring needs at least 4 positions (closed)", field=field, file=file, value=ring
+        )
+    for j, pos in enumerate(ring):
+        f = f"{field}[{j}]"
+        if not isinstance(pos, list) or len(pos) < 2:
+            raise InputError("must be a [lon, lat] position", field=f, file=file, value=pos)
+        if not all(_finite_number(c) for c in pos):
+            raise InputError("coordinates must be finite numbers", field=f, file=file, value=pos)
+        if not (-180 <= pos[0] <= 180 and -90 <= pos[1] <= 90):
+            raise InputError(
+                "not longitude/latitude (RFC 7946 GeoJSON is lon/lat in degrees)",
+                field=f,
+                file=file,
+                value=pos,
+            )
+
+
+def _geojson_shape(geom: dict, field: str, file: str):
+    """A shapely (multi)polygon from a checked GeoJSON geometry object."""
+    from shapely.errors import ShapelyError
+    from shapely.geometry import shape
+
+    coords = geom.get("coordinates")
+    cf = f"{field}.coordinates"
+    polys = [coords] if geom["type"] == "Polygon" else coords
+    if not isinstance(polys, list) or (geom["type"] == "MultiPolygon" and not polys):
+        raise InputError("must be a list of polygons", field=cf, file=file, value=coords)
+    for i, poly in enumerate(polys):
+        pf = cf if geom["type"] == "Polygon" else f"{cf}[{i}]"
+        if not isinstance(poly, list) or not poly:
+            raise InputError("must be a non-empty list of rings", field=pf, file=file, value=poly)
+        for j, ring in enumerate(poly):
+            _check_ring(ring, f"{pf}[{j}]", file)
+    try:
+        return shape(geom)
+    except (ShapelyError, ValueError, TypeError, IndexError) as ex:
+        raise InputError(f"not a valid {geom['type']}: {ex}", field=cf, file=file) from None
+
+
+def _geojson_items(data, storey_height_m: float, file: str) -> list[tuple[object, float | None]]:
+    """(footprint, height) of each Polygon/MultiPolygon feature; other geometries are skipped.
+    Anything that is not GeoJSON's structure raises :class:`InputError` naming the field."""
+    if not isinstance(data, dict):
+        raise InputError(
+            "top level must be a GeoJSON FeatureCollection or Feature object",
+            file=file,
+            value=data,
+        )
+    if data.get("type") == "Feature":
+        feats, names = [data], [""]
+    else:
+        feats = data.get("features", [])
+        if not isinstance(feats, list):
+            raise InputError("must be a list of features", field="features", file=file, value=feats)
+        names = [f"features[{i}]" for i in range(len(feats))]
+    items = []
+    for f, name in zip(feats, names, strict=True):
+        at = f"{name}." if name else ""
+        if not isinstance(f, dict):
+            raise InputError("must be a Feature object", field=name, file=file, value=f)
+        props = f.get("properties")
+        if props is None:
+            props = {}
+        if not isinstance(props, dict):
+            raise InputError(
+                "must be an object or null", field=f"{at}properties", file=file, value=props
+            )
+        geom = f.get("geometry")
+        if geom is None:
+            continue  # a feature without geometry (RFC 7946 allows it)
+        if not isinstance(geom, dict):
+            raise InputError(
+                "must be a geometry object or null", field=f"{at}geometry", file=file, value=geom
+            )
+        if geom.get("type") not in ("Polygon", "MultiPolygon"):
+            continue  # points, lines: not footprints
+        items.append(
+            (
+                _geojson_shape(geom, f"{at}geometry", file),
+                _height_from_props(props, storey_height_m),
+            )
+        )
+    return items
+
+
 def from_geojson(
     path: str | Path,
     *,
@@ -207,26 +321,23 @@ def from_geojson(
     """GeoJSON footprints (lon/lat, RFC 7946) with ``height`` (m) or ``building:levels``.
 
     Height: ``height`` if positive, else ``building:levels * storey_height_m``, else
-    ``default_height_m`` (counted in a :class:`MissingHeightWarning`).
+    ``default_height_m`` (counted in a :class:`MissingHeightWarning`). A file that is not
+    GeoJSON of that shape raises :class:`InputError` naming the file and the field.
     """
-    from shapely.geometry import shape
-
     p = Path(path)
     if not p.is_file():
         raise InputError("file not found", file=str(path))
     if not (math.isfinite(storey_height_m) and storey_height_m > 0):
         raise InputError("must be > 0", field="storey_height_m", value=storey_height_m)
     try:
-        data = json.loads(p.read_text())
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except OSError as ex:
+        raise InputError(f"cannot read file: {ex.strerror or ex}", file=str(path)) from None
     except (json.JSONDecodeError, UnicodeDecodeError) as ex:
         raise InputError(f"not valid JSON: {ex}", file=str(path)) from None
-    feats = data.get("features", [data] if data.get("type") == "Feature" else [])
-    items = []
-    for f in feats:
-        geom = f.get("geometry")
-        if not geom or geom.get("type") not in ("Polygon", "MultiPolygon"):
-            continue
-        items.append((shape(geom), _height_from_props(f.get("properties") or {}, storey_height_m)))
+    except RecursionError:
+        raise InputError("not valid JSON: nested too deeply", file=str(path)) from None
+    items = _geojson_items(data, storey_height_m, str(path))
     return from_lonlat_footprints(
         items, default_height_m=default_height_m, gap_m=gap_m, reach_m=reach_m, source=str(path)
     )
@@ -249,10 +360,17 @@ def from_osm_pbf(
     p = Path(path)
     if not p.is_file():
         raise InputError("file not found", file=str(path))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        warnings.simplefilter("ignore", FutureWarning)
-        gdf = pyrosm.OSM(str(p)).get_buildings()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)
+            warnings.simplefilter("ignore", FutureWarning)
+            # "Could not find any building elements": reported below as an InputError
+            warnings.filterwarnings("ignore", category=UserWarning, module="pyrosm")
+            gdf = pyrosm.OSM(str(p)).get_buildings()
+    except Exception as ex:  # noqa: BLE001 - any reader failure is bad input
+        raise InputError(
+            f"not a readable OSM PBF file: {type(ex).__name__}: {_short(ex)}", file=str(path)
+        ) from None
     if gdf is None or len(gdf) == 0:
         raise InputError("no buildings in the OSM file", file=str(path))
     props = gdf.drop(columns="geometry").to_dict("records")
@@ -263,6 +381,12 @@ def from_osm_pbf(
     return from_lonlat_footprints(
         items, default_height_m=default_height_m, gap_m=gap_m, reach_m=reach_m, source=str(path)
     )
+
+
+def _short(ex: BaseException, n: int = 200) -> str:
+    """An exception's message on one line, at most ``n`` characters."""
+    text = " ".join(str(ex).split())
+    return text if len(text) <= n else text[: n - 3] + "..."
 
 
 def _isnan(v) -> bool:
@@ -285,19 +409,53 @@ def from_nyc(
     if not p.is_file():
         raise InputError("file not found", file=str(path))
     try:
-        gdf = gpd.read_file(p)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # reader chatter; errors still raise
+            gdf = gpd.read_file(p)
     except Exception as ex:  # noqa: BLE001 - any reader failure is bad input
-        raise InputError(f"cannot read footprints: {ex}", file=str(path)) from None
-    if gdf.crs is not None and not gdf.crs.is_geographic:
-        gdf = gdf.to_crs("EPSG:4326")
+        raise InputError(f"cannot read footprints: {_short(ex)}", file=str(path)) from None
+    try:
+        geo = gdf.geometry if isinstance(gdf, gpd.GeoDataFrame) else None
+    except AttributeError:  # a GeoDataFrame without an active geometry column
+        geo = None
+    if geo is None:
+        raise InputError(
+            "no geometry (not a footprint file)",
+            file=str(path),
+            value=sorted(map(str, gdf.columns))[:10],
+        )
+    if len(gdf) == 0:
+        raise InputError("no building footprints found", file=str(path))
     cols = {c.lower(): c for c in gdf.columns}
     col = cols.get("height_roof") or cols.get("heightroof")
     if col is None:
         raise InputError(
-            "no HEIGHT_ROOF/heightroof column", file=str(path), value=sorted(gdf.columns)[:10]
+            "no HEIGHT_ROOF/heightroof column",
+            file=str(path),
+            value=sorted(map(str, gdf.columns))[:10],
         )
+    if gdf.crs is None:
+        b = geo.total_bounds
+        if not (-180 <= b[0] <= b[2] <= 180 and -90 <= b[1] <= b[3] <= 90):
+            raise InputError(
+                "no CRS declared and the coordinates are not longitude/latitude "
+                "(a shapefile without its .prj?)",
+                field="crs",
+                file=str(path),
+                value=[float(v) for v in b],
+            )
+    elif not gdf.crs.is_geographic:
+        try:
+            geo = geo.to_crs("EPSG:4326")
+        except Exception as ex:  # noqa: BLE001 - a CRS pyproj cannot transform
+            raise InputError(
+                f"cannot transform to longitude/latitude: {_short(ex)}",
+                field="crs",
+                file=str(path),
+                value=str(gdf.crs),
+            ) from None
     items = []
-    for geom, hf in zip(gdf.geometry, gdf[col], strict=True):
+    for geom, hf in zip(geo, gdf[col], strict=True):
         v = _parse_number(None if _isnan(hf) else hf)
         items.append((geom, None if v is None else v * FEET_M))
     return from_lonlat_footprints(

@@ -7,6 +7,9 @@ x_E = 0):
 - ``sinusoid-up:H[:AMP[:WAVELENGTH]]``: h = H + AMP sin(2 pi s / WAVELENGTH),
   s = x_N - 5 (test 5, climbing first); ``sinusoid-down``: H - AMP sin(...) (test 6).
   Defaults AMP = 12 m, WAVELENGTH = 340 m (our reading, docs/paper-notes.md);
+- ``route:FILE.toml``: the planned route of a scenario with ``[guidance] profile = "route"``
+  (waypoints or streets, smoothed and checked as the run would; :mod:`urbannav.city.routing`),
+  sampled every metre of ground distance;
 - otherwise a CSV file with columns x_N, x_E, h (a header line is optional).
 """
 
@@ -42,6 +45,8 @@ def sinusoid(
 def path_from_spec(spec: str, *, n: int = 601) -> np.ndarray:
     """Parse a path spec (see module doc) into ``(n, 3)`` (CSV: its own length)."""
     kind, _, rest = spec.partition(":")
+    if kind == "route":
+        return route_path(rest)
     if kind in ("centreline", "centerline", "sinusoid-up", "sinusoid-down") and rest:
         try:
             vals = [float(v) for v in rest.split(":")]
@@ -72,3 +77,25 @@ def path_from_spec(spec: str, *, n: int = 601) -> np.ndarray:
     if data.ndim != 2 or data.shape[1] != 3 or len(data) < 2:
         raise InputError("CSV needs >= 2 rows of x_N,x_E,h", file=spec, value=data.shape)
     return data
+
+
+def route_path(scenario_file: str, ds_m: float = 1.0) -> np.ndarray:
+    """``(k, 3)`` [x_N, x_E, h] of the route planned for a route scenario (see module doc)."""
+    from urbannav.city.routing import _city_of, osm_path_of, route_in_city
+    from urbannav.config import load_scenario
+    from urbannav.vehicle.params import aircraft
+
+    if not scenario_file.endswith(".toml"):
+        raise InputError("route: takes a scenario .toml", field="--path", value=scenario_file)
+    sc = load_scenario(scenario_file, [])
+    if sc.guidance.profile != "route":
+        raise InputError(
+            "the scenario's guidance is not a route", field="guidance.profile", file=scenario_file
+        )
+    params = aircraft(sc.vehicle.params, **sc.vehicle.overrides)
+    try:
+        cr = route_in_city(sc.guidance, _city_of(sc), params, osm_path=osm_path_of(sc))
+    except InputError as err:
+        err.file = err.file or scenario_file
+        raise
+    return cr.route.sample(ds_m)

@@ -110,7 +110,8 @@ def render_cmd(
     path: str = typer.Option(
         None,
         "--path",
-        help="centreline:H, sinusoid-up:H[:AMP[:WAVELENGTH]], sinusoid-down:..., or a CSV of x_N,x_E,h",
+        help="centreline:H, sinusoid-up:H[:AMP[:WAVELENGTH]], sinusoid-down:..., "
+        "route:SCENARIO.toml (its planned route), or a CSV of x_N,x_E,h",
     ),
 ) -> None:
     """3D view from south to north and plan view by SL class; with --path the altitude profile by ALT class."""
@@ -130,4 +131,7 @@ def render_cmd(
 
 def register(app: typer.Typer) -> None:
     """Add the ``city`` command group."""
+    from urbannav.cli import gnss_cmd
+
+    gnss_cmd.register(city_app)
     app.add_typer(city_app, name="city")

@@ -1,7 +1,8 @@
 """The ``urbannav`` command: a thin layer that parses, loads, runs, saves and reports.
 
 Exit status: 0 success; 2 bad input (one line ``error: FILE: field: what (got VALUE)`` on
-stderr, no traceback); 1 internal error.
+stderr, no traceback) or a usage error (click's usage message, with its "did you mean" hint);
+1 internal error.
 """
 
 from __future__ import annotations
@@ -12,6 +13,33 @@ import sys
 import typer
 
 from urbannav.errors import InputError
+
+
+def _click_exceptions() -> tuple[tuple[type, ...], tuple[type, ...]]:
+    """(ClickException, Abort) classes of every click the app may raise: typer >= 0.22 vendors
+    its own copy (``typer._click``), older typer uses the ``click`` package."""
+    import importlib
+
+    clicks, aborts = [], [typer.Abort]
+    for mod in ("typer._click.exceptions", "click.exceptions"):
+        try:
+            m = importlib.import_module(mod)
+        except ImportError:
+            continue
+        for name, into in (("ClickException", clicks), ("Abort", aborts)):
+            cls = getattr(m, name, None)
+            if isinstance(cls, type) and issubclass(cls, BaseException):
+                into.append(cls)
+    return tuple(clicks), tuple(aborts)
+
+
+def _show_click_error(ex) -> None:
+    """What click's standalone mode prints: for a usage error the usage line, the ``--help`` hint
+    and ``Error: ...`` (with click's "did you mean" suggestion); the help text when a group was
+    called without a command (typer has printed it already)."""
+    if type(ex).__name__ == "NoArgsIsHelpError" and not ex.format_message().strip():
+        return
+    ex.show(file=sys.stderr)
 
 
 def build_app() -> typer.Typer:
@@ -54,10 +82,13 @@ def _register(app: typer.Typer) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Console-script entry point; maps :class:`InputError` to exit status 2."""
+    """Console-script entry point; maps :class:`InputError` to exit status 2, a usage error
+    (unknown command or option, missing or malformed argument) to click's usage message and
+    exit status 2."""
     app = build_app()
+    clicks, aborts = _click_exceptions()
     try:
-        rc = app(args=argv, standalone_mode=False)
+        rc = app(args=argv, prog_name="urbannav", standalone_mode=False)
     except InputError as err:
         print(err.one_line(), file=sys.stderr)
         sys.exit(2)
@@ -68,15 +99,13 @@ def main(argv: list[str] | None = None) -> None:
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         sys.exit(130)
-    except Exception as ex:  # noqa: BLE001  # click usage errors and internal errors
-        import click
-
-        if isinstance(ex, click.exceptions.UsageError):
-            print(f"error: {ex.format_message()}", file=sys.stderr)
-            sys.exit(2)
-        if isinstance(ex, click.exceptions.Abort):
-            print("error: aborted", file=sys.stderr)
-            sys.exit(130)
+    except clicks as ex:  # usage errors (exit_code 2) and click's own errors (1)
+        _show_click_error(ex)
+        sys.exit(ex.exit_code)
+    except aborts:
+        print("error: aborted", file=sys.stderr)
+        sys.exit(130)
+    except Exception as ex:  # noqa: BLE001  # internal errors
         if os.environ.get("URBANNAV_DEBUG"):
             raise
         print(f"internal error: {type(ex).__name__}: {ex}", file=sys.stderr)

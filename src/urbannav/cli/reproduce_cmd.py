@@ -9,6 +9,18 @@ import typer
 from rich.console import Console
 
 
+def _precision_of_shipped_scenarios() -> bool:
+    """Turn JAX's 64-bit mode on for this process (its worker threads included) when a shipped
+    paper scenario asks for ``montecarlo.precision = "float64"``: the reproduction builds its
+    models in this thread and runs them in others. Returns whether the mode is on."""
+    from urbannav.config import load_scenario
+    from urbannav.precision import enable_globally
+    from urbannav.report import paper
+
+    sdir = paper.scenario_dir()
+    return enable_globally(load_scenario(sdir / f"{t}.toml") for t in paper.TESTS)
+
+
 def register(app: typer.Typer) -> None:
     """Add ``reproduce`` and ``bench`` to the top-level app."""
 
@@ -28,6 +40,7 @@ def register(app: typer.Typer) -> None:
 
             raise InputError(f"must be one of {', '.join(SCALES)}", field="--scale", value=scale)
         check_writable(out, overwrite=overwrite)
+        _precision_of_shipped_scenarios()
         console = Console(stderr=True, soft_wrap=True)
         _reproduce(
             out, scale=scale, overwrite=overwrite, log=lambda m: console.print(m, highlight=False)

@@ -73,7 +73,14 @@ def register(app: typer.Typer) -> None:
                 el = prog.tasks[task].elapsed or 1e-9
                 prog.update(task, completed=done, rate=f"{done / el:.1f} runs/s")
 
-            ds = run_study(s, out, resume=resume, overwrite=overwrite, on_chunk=on_chunk)
+            ds = run_study(
+                s,
+                out,
+                resume=resume,
+                overwrite=overwrite,
+                on_chunk=on_chunk,
+                log=lambda m: console.print(m, highlight=False, soft_wrap=True),
+            )
         fin = ds["rms_final"]
         Console(soft_wrap=True).print(
             f"wrote {out}: RMS at t = {float(ds.time[-1]):g} s: "

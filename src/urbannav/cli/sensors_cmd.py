@@ -63,7 +63,7 @@ def _print_rich(data: dict) -> None:
     for col in ("type", "rate Hz", "delay s", "measured states (1-sigma)"):
         t.add_column(col)
     for name, ty in data["types"].items():
-        noise = ", ".join(f"{s} {_fmt_noise(ty['noise'][s])}" for s in ty["states"])
+        noise = ", ".join(f"{s} {_fmt_noise(spec)}" for s, spec in ty["noise"].items())
         t.add_row(name, f"{ty['rate_hz']:g}", f"{ty['delay_s']:g}", noise)
     console.print(t)
 

@@ -46,6 +46,11 @@ def register(app: typer.Typer) -> None:
             "127.0.0.1", "--host", help="interface of a local cluster and its dashboard"
         ),
         runs: int | None = typer.Option(None, "--runs", help="Monte Carlo runs per point"),
+        set_: list[str] | None = typer.Option(
+            None,
+            "--set",
+            help="override a field of every point, e.g. --set montecarlo.duration_s=2 (repeatable)",
+        ),
         resume: bool = typer.Option(False, "--resume", help="finish an interrupted study"),
         overwrite: bool = typer.Option(False, "--overwrite", help="replace an existing folder"),
         check: bool = typer.Option(False, "--check", help="validate every point; run nothing"),
@@ -60,7 +65,7 @@ def register(app: typer.Typer) -> None:
         # sweep() checks these too; here they fail before the progress bar draws a line
         if workers is not None and workers < 1:
             raise InputError("must be at least 1", field="--workers", value=workers)
-        st = load_study(study, runs=runs)
+        st = load_study(study, runs=runs, sets=set_ or ())
         console = Console(stderr=True)
         n_tasks = len(st.points) * -(-st.runs // st.chunk_runs)
         console.print(

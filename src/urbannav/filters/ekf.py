@@ -28,8 +28,10 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+from pydantic import BaseModel, ConfigDict
 
 from urbannav.filters import linalg
+from urbannav.filters.interface import Estimator, MeasModel, UpdateInfo
 
 
 class EKFState(NamedTuple):
@@ -39,13 +41,6 @@ class EKFState(NamedTuple):
     x: jnp.ndarray
     P: jnp.ndarray
     occupied: jnp.ndarray
-
-
-class UpdateInfo(NamedTuple):
-    """Per-update diagnostics: ``innovation (m,)`` and scalar ``nis`` (NaN when not valid)."""
-
-    innovation: jnp.ndarray
-    nis: jnp.ndarray
 
 
 def n_slots(state) -> int:
@@ -138,8 +133,7 @@ def update(
     Returns ``(state, UpdateInfo(innovation (m,), nis ()))``.
     """
     idx, H, noise = _split_obs(idx, R, H, sigma)
-    x, P = state.x, state.P
-    dtype = x.dtype
+    dtype = state.x.dtype
     nx = block_size(state)
     if H is None:
         if idx is None:
@@ -147,15 +141,25 @@ def update(
         H = linalg.selection_matrix(tuple(int(i) for i in idx), nx, dtype)
     H = jnp.asarray(H, dtype)
     s0 = jnp.asarray(linalg.block_start(nx, slot), jnp.int32)
+    zhat = H @ jax.lax.dynamic_slice(state.x, (s0,), (nx,))
+    return _joseph(state, z, zhat, H, noise, valid, s0)
+
+
+def _joseph(state: EKFState, z, zhat, H, noise, valid, s0) -> tuple[EKFState, UpdateInfo]:
+    """The Joseph-form update of Eqs. 10-11 given the predicted measurement ``zhat (m,)`` and its
+    Jacobian ``H (m, nx)`` with respect to the block that starts at row ``s0``."""
+    x, P = state.x, state.P
+    dtype = x.dtype
+    nx = block_size(state)
     Rm = linalg.noise_cov(jnp.asarray(noise, dtype))
     valid = jnp.asarray(valid, bool)
     z = jnp.asarray(z, dtype)
-    # H_a = [0 .. H .. 0] acts on the block at s0: H_a x = H x_b, P H_a^T = P[:, b] H^T.
-    zhat = H @ jax.lax.dynamic_slice(x, (s0,), (nx,))
+    zhat = jnp.asarray(zhat, dtype)
     # Invalid measurements may carry NaN; replace them so no NaN is ever computed.
     z = jnp.where(valid, z, zhat)
     Rm = jnp.where(valid, Rm, jnp.eye(Rm.shape[0], dtype=dtype))
     nu = z - zhat
+    # H_a = [0 .. H .. 0] acts on the block at s0: P H_a^T = P[:, b] H^T.
     PHt = jax.lax.dynamic_slice(P, (jnp.int32(0), s0), (P.shape[0], nx)) @ H.T  # (n, m)
     S = linalg.symmetrise(
         jax.lax.dynamic_slice(PHt, (s0, jnp.int32(0)), (nx, H.shape[0])).T @ H.T + Rm
@@ -170,6 +174,21 @@ def update(
     nan = jnp.asarray(jnp.nan, dtype)
     out = state._replace(x=jnp.where(valid, x_new, x), P=jnp.where(valid, P_new, P))
     return out, UpdateInfo(jnp.where(valid, nu, nan), jnp.where(valid, nis, nan))
+
+
+def update_model(
+    state: EKFState, model: MeasModel, z, sigma, valid=True, slot=None, aux=None
+) -> tuple[EKFState, UpdateInfo]:
+    """EKF update with a :class:`~urbannav.filters.interface.MeasModel`: the linear selection
+    path of :func:`update`, or ``h`` linearised at the block's mean, ``H = jacfwd(h)`` (Eq. 10
+    with ``ν = z − h(x̂_b)``)."""
+    if model.linear:
+        return update(state, z, model.idx, sigma=sigma, valid=valid, slot=slot)
+    nx = block_size(state)
+    s0 = jnp.asarray(linalg.block_start(nx, slot), jnp.int32)
+    xb = jax.lax.dynamic_slice(state.x, (s0,), (nx,))
+    zhat, H = model.jacobian(xb, aux)
+    return _joseph(state, z, zhat, H.astype(state.x.dtype), sigma, valid, s0)
 
 
 def mean_cov(state: EKFState) -> tuple[jnp.ndarray, jnp.ndarray]:
@@ -219,3 +238,46 @@ def release(state: EKFState, slot, do=True) -> EKFState:
     keep = jnp.where(do, keep, jnp.ones_like(keep))
     occ = jnp.where(do, state.occupied.at[slot].set(False), state.occupied)
     return EKFState(state.x * keep, state.P * keep[:, None] * keep[None, :], occ)
+
+
+class Options(BaseModel):
+    """``[filter]`` keys of the EKF: none beyond the common ones."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def build(options: Options | None = None, *, draw_initial: bool = True) -> Estimator:
+    """The EKF as an :class:`~urbannav.filters.interface.Estimator`.
+
+    ``draw_initial``: draw the initial estimate from ``N(x0, P0)`` as the paper does
+    (Sec. III.E.1); False starts at ``x0`` (for tests against a closed-form Kalman filter)."""
+
+    def init_(key, x0, P0, n_slots_=0):
+        x0 = jnp.asarray(x0)
+        P0 = jnp.asarray(P0, x0.dtype)
+        if draw_initial:
+            x0 = x0 + linalg.cov_sqrt(P0) @ jax.random.normal(key, x0.shape, x0.dtype)
+        return init(x0, P0, n_slots_)
+
+    def predict_(state, u, step_fn, Q, key=None):
+        return predict(state, u, step_fn, Q)
+
+    def update_(state, model, z, sigma, valid=True, slot=None, key=None, aux=None):
+        out, inf = update_model(state, model, z, sigma, valid, slot, aux)
+        return out, inf
+
+    def mean_std(state):
+        xm, P = mean_cov(state)
+        return xm, jnp.sqrt(jnp.clip(jnp.diag(P), 0))
+
+    return Estimator(
+        kind="ekf",
+        init=init_,
+        predict=predict_,
+        update=update_,
+        clone=lambda st, slot: clone(st, slot),
+        release=lambda st, slot: release(st, slot),
+        occupied=lambda st: st.occupied,
+        mean_cov=mean_cov,
+        mean_std=mean_std,
+    )

@@ -30,14 +30,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from urbannav.errors import InputError
 from urbannav.filters import linalg
+from urbannav.filters.interface import Estimator, MeasModel, UpdateInfo
 
 VARIANTS = ("paper", "exact-r", "sqrt")
 
@@ -209,25 +212,28 @@ def full_mean_cov(state: EnKFState) -> tuple[jnp.ndarray, jnp.ndarray]:
     return xm, linalg.symmetrise(E @ E.T / (M - 1))
 
 
-def _split_obs(idx, R, H, sigma):
+def _split_obs(idx, R, H, sigma, h=None):
     if idx is not None and not isinstance(idx, tuple | list):
         H, idx = idx, None
     noise = R if R is not None else sigma
     if noise is None:
         raise ValueError("give R (m, m) or sigma (m,)")
-    if idx is None and H is None:
-        raise ValueError("give idx (tuple of state indices) or H (m, nx)")
+    if idx is None and H is None and h is None:
+        raise ValueError("give idx (tuple of state indices), H (m, nx) or h(x, aux)")
     return idx, H, noise
 
 
-def _predicted(state: EnKFState, X, idx, H, slot) -> jnp.ndarray:
-    """``H_a X`` of shape ``(m, M)``: ``H`` (or the rows ``idx``) applied to the block ``slot``."""
+def _predicted(state: EnKFState, X, idx, H, slot, h=None, aux=None) -> jnp.ndarray:
+    """``H_a X`` of shape ``(m, M)``: ``H`` (or the rows ``idx``) applied to the block ``slot``;
+    with a nonlinear ``h(x (nx,), aux) -> (m,)``, ``h`` of each member's block."""
     nx, M = block_size(state), n_members(state)
     start = linalg.block_start(nx, slot)
     if isinstance(start, int):
         Xb = X[start : start + nx]
     else:
         Xb = lax.dynamic_slice(X, (jnp.asarray(start, jnp.int32), jnp.int32(0)), (nx, M))
+    if h is not None:
+        return jax.vmap(lambda xb: h(xb, aux), in_axes=1, out_axes=1)(Xb).astype(X.dtype)
     if H is None:
         return Xb[jnp.asarray(tuple(int(i) for i in idx))]
     return jnp.asarray(H, X.dtype) @ Xb
@@ -243,11 +249,11 @@ def _perturbations(key, Rm, sig, M: int, dtype) -> jnp.ndarray:
     return linalg.cov_sqrt(Rm) @ N
 
 
-def _gain_parts(state, X, z, idx, H, Rm, key, slot, variant, sig=None):
+def _gain_parts(state, X, z, idx, H, Rm, key, slot, variant, sig=None, h=None, aux=None):
     """Return ``(K (n, m), N (m, M) member innovations, nu (m,), S (m, m))`` for stochastic variants."""
     M = X.shape[1]
     E = X - jnp.mean(X, axis=1, keepdims=True)
-    HX = _predicted(state, X, idx, H, slot)
+    HX = _predicted(state, X, idx, H, slot, h, aux)
     V = _perturbations(key, Rm, sig, M, X.dtype)
     if variant == "paper":
         Zi = HX + V
@@ -268,13 +274,13 @@ def _gain_parts(state, X, z, idx, H, Rm, key, slot, variant, sig=None):
     return K, Nmem, nu, Pzz
 
 
-def _sqrt_analysis(state, X, z, idx, H, Rm, slot):
+def _sqrt_analysis(state, X, z, idx, H, Rm, slot, h=None, aux=None):
     """Serial square-root analysis on the whitened measurement (see module doc)."""
     M = X.shape[1]
     n = X.shape[0]
     m = Rm.shape[0]
     L = linalg.cov_sqrt(Rm)
-    HX = _predicted(state, X, idx, H, slot)
+    HX = _predicted(state, X, idx, H, slot, h, aux)
     Eh0 = HX - jnp.mean(HX, axis=1, keepdims=True)
     E0 = X - jnp.mean(X, axis=1, keepdims=True)
     Pzz = linalg.symmetrise(Eh0 @ Eh0.T / (M - 1) + Rm)
@@ -313,6 +319,8 @@ def analysis(
     sigma=None,
     inflation: float = 1.0,
     gain_mask=None,
+    h=None,
+    aux=None,
 ) -> tuple[EnKFState, AnalysisInfo]:
     """Analysis step (Eqs. 17-18, B1-B2) with measurement ``z (m,)``.
 
@@ -321,10 +329,11 @@ def analysis(
     None or clone slot (int, static or traced); ``variant`` in ``VARIANTS`` (static);
     ``inflation`` multiplicative factor on the prior anomalies (1 = none); ``gain_mask``
     ``(n,)`` 0/1 per augmented row (localisation: rows with 0 are not updated, ``K <- diag(mask)
-    K``; stochastic variants only).
+    K``; stochastic variants only); ``h(x (nx,), aux) -> (m,)`` a nonlinear measurement
+    function applied member by member instead of ``idx``/``H`` (``aux`` passed through).
     Returns ``(state, AnalysisInfo(innovation (m,), nis (), K (n, m)))``.
     """
-    idx, H, noise = _split_obs(idx, R, H, sigma)
+    idx, H, noise = _split_obs(idx, R, H, sigma, h)
     if variant not in VARIANTS:
         raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
     X = state.X
@@ -343,11 +352,11 @@ def analysis(
     if variant == "sqrt":
         if gain_mask is not None:
             raise ValueError("gain_mask (localisation) needs a stochastic variant")
-        X_new, K, nu, S = _sqrt_analysis(state, X, z, idx, H, Rm, slot)
+        X_new, K, nu, S = _sqrt_analysis(state, X, z, idx, H, Rm, slot, h, aux)
     else:
         if key is None:
             raise ValueError(f"variant {variant!r} needs a PRNG key")
-        K, Nmem, nu, S = _gain_parts(state, X, z, idx, H, Rm, key, slot, variant, sig)
+        K, Nmem, nu, S = _gain_parts(state, X, z, idx, H, Rm, key, slot, variant, sig, h, aux)
         if gain_mask is not None:
             K = K * jnp.asarray(gain_mask, dtype)[:, None]
         X_new = X + K @ Nmem
@@ -429,4 +438,144 @@ def release(state: EnKFState, slot, do=True) -> EnKFState:
     do = jnp.asarray(do, bool)
     return state._replace(
         occupied=jnp.where(do, state.occupied.at[slot].set(False), state.occupied)
+    )
+
+
+# ----------------------------------------------------------------------------- the interface
+class Options(BaseModel):
+    """``[filter]`` keys of the ENKF (Sec. III.E.2, Table 7)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    particles: int = Field(1000, ge=2, description="ensemble members (ENKF)")
+    enkf_variant: Literal["paper", "exact-r", "sqrt"] = Field(
+        "paper",
+        description="ENKF analysis: paper = sample P_zz of perturbed observations (Eqs. B1-B2); "
+        "exact-r = P_zz with the exact R; sqrt = deterministic serial square-root filter",
+    )
+    inflation: float = Field(1.0, ge=1.0, description="ENKF multiplicative ensemble inflation")
+    localization: Literal["none", "position"] = Field(
+        "none",
+        description="ENKF: 'position': sensors that measure no horizontal position may not "
+        "update x_N, x_E (against ensemble collapse; not in the paper)",
+    )
+
+    @model_validator(mode="after")
+    def _stochastic_for_localisation(self) -> Options:
+        if self.localization != "none" and self.enkf_variant == "sqrt":
+            raise ValueError("localization needs a stochastic ENKF variant (paper or exact-r)")
+        return self
+
+
+def _diagonal_if_diagonal(Q):
+    """``diag(Q) (nx,)`` when ``Q (nx, nx)`` is a concrete diagonal matrix, else ``Q`` itself.
+
+    Process noise is then drawn as ``sqrt(q_i) N(0, 1)`` row by row instead of
+    ``chol(Q) @ N(0, I)`` (an ``nx x nx`` matmul per member per step); the two agree to
+    rounding (``cov_sqrt``'s jitter). A traced ``Q`` is returned unchanged.
+    """
+    if Q.ndim != 2:
+        return Q
+    try:
+        Qn = np.asarray(Q)
+    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
+        return Q
+    if np.any(Qn != np.diag(np.diag(Qn))):
+        return Q
+    return jnp.asarray(np.diag(Qn), Q.dtype)
+
+
+def _gain_mask(localize: tuple[int, ...], model: MeasModel, nx: int, n_rows: int):
+    """``(n_rows,)`` 0/1 gain mask: a linear sensor that measures none of ``localize`` may not
+    update those states in any block; None when no mask applies (nonlinear sensors included)."""
+    if not localize or not model.linear or set(localize) & {int(j) for j in model.idx}:
+        return None
+    mk = np.ones(n_rows)
+    for b in range(n_rows // nx):
+        mk[[b * nx + i for i in localize]] = 0.0
+    return mk
+
+
+def build(
+    options: Options | None = None,
+    *,
+    particles: int | None = None,
+    variant: str | None = None,
+    inflation: float | None = None,
+    localize: tuple[int, ...] | None = None,
+) -> Estimator:
+    """The ENKF as an :class:`~urbannav.filters.interface.Estimator`.
+
+    Keyword arguments override ``options`` (``variant`` is ``enkf_variant``); ``localize`` is
+    the tuple of state indices localised (``localization = "position"`` is ``(0, 1)``)."""
+    o = options or Options()
+    M = int(o.particles if particles is None else particles)
+    var = o.enkf_variant if variant is None else variant
+    infl = float(o.inflation if inflation is None else inflation)
+    if localize is None:
+        localize = (0, 1) if o.localization == "position" else ()
+    localize = tuple(int(i) for i in localize)
+    if var not in VARIANTS:
+        raise InputError(
+            f"ENKF variant must be one of {', '.join(VARIANTS)}", field="enkf_variant", value=var
+        )
+    if M < 2:
+        raise InputError("the ENKF needs at least 2 particles", field="particles", value=M)
+    if localize and var == "sqrt":
+        raise InputError(
+            "localisation needs a stochastic ENKF variant", field="enkf_variant", value=var
+        )
+
+    def init_(key, x0, P0, n_slots_=0):
+        return init(key, x0, P0, M, n_slots_)
+
+    def predict_(state, u, step_fn, Q, key):
+        return forecast(state, u, step_fn, _diagonal_if_diagonal(jnp.asarray(Q)), key)
+
+    def update_(state, model, z, sigma, valid=True, slot=None, key=None, aux=None):
+        mask = _gain_mask(localize, model, block_size(state), state.X.shape[0])
+        out, inf = analysis(
+            state,
+            z,
+            model.idx,
+            None,
+            valid,
+            key,
+            slot=slot,
+            variant=var,
+            sigma=sigma,
+            inflation=infl,
+            gain_mask=mask,
+            h=model.h,
+            aux=aux,
+        )
+        return out, UpdateInfo(inf.innovation, inf.nis, inf.K)
+
+    def gain_check(state_before, model, sigma, slot, info, aux=None):
+        """Appendix B: ``(||K_closed − K_ens||_F, ||K_closed||_F)`` for the update just made."""
+        if model.linear:
+            Kc = closed_form_gain(state_before, model.idx, sigma=sigma, slot=slot)
+        else:
+            nx = block_size(state_before)
+            xm = jnp.mean(state_before.X, axis=1)
+            xb = lax.dynamic_slice(
+                xm, (jnp.asarray(linalg.block_start(nx, slot), jnp.int32),), (nx,)
+            )
+            Kc = closed_form_gain(
+                state_before, H=model.jacobian(xb, aux)[1], sigma=sigma, slot=slot
+            )
+        return jnp.sqrt(jnp.sum((Kc - info.K) ** 2)), jnp.sqrt(jnp.sum(Kc**2))
+
+    return Estimator(
+        kind="enkf",
+        init=init_,
+        predict=predict_,
+        update=update_,
+        clone=lambda st, slot: clone(st, slot),
+        release=lambda st, slot: release(st, slot),
+        occupied=lambda st: st.occupied,
+        mean_cov=mean_cov,
+        mean_std=mean_std,
+        gain_check=gain_check,
+        ensemble_step=True,
     )

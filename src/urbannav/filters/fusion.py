@@ -1,22 +1,26 @@
 """The filter step the engine calls every time step: predict, then fuse the sensors' arrivals.
 
-``make_filter(kind, *, step_fn, Q, sensors, ...)`` closes over the static sensor schedule and
-returns a :class:`Filter` with ``init(key, x0, P0)``, ``step(fstate, u, k, arrivals, key)`` and
-``mean(fstate)``. Order within step ``k``:
+``make_filter(kind, *, step_fn, Q, sensors, ...)`` builds the estimator ``kind`` from the
+registry (:mod:`urbannav.filters.registry`), closes over the static sensor schedules and
+returns a :class:`Filter` with ``init(key, x0, P0)``, ``step(fstate, u, k, arrivals, key)``,
+``mean(fstate)`` and ``mean_cov(fstate)``. It calls only the estimator interface
+(:mod:`urbannav.filters.interface`), never asks which estimator it has. Order within step ``k``:
 
-1. predict (EKF, Eqs. 8-9) or forecast (ENKF, Eq. 13);
+1. predict (EKF, Eqs. 8-9; ENKF forecast, Eq. 13; UKF unscented transform);
 2. for each sensor, in the given order: fuse the measurement that arrives at ``k`` (if the
    schedule says one arrives), then, in ``mode="clone"``, clone the current state into the
    sensor's slot if it acquires at ``k`` (so one slot suffices when delay == period).
 
 Modes (static): ``"clone"`` fuses a delayed measurement against the clone taken at its
 acquisition (stochastic cloning, Sec. III.E); ``"acquisition"`` is the paper's "no delay"
-columns: the engine passes ``delay_steps = 0`` and each measurement is fused at its acquisition;
-``"naive"`` fuses a delayed measurement against the current state at its arrival.
+columns: the sensors come with ``delay_steps = 0`` (``schedule.without_delay``, done once by the
+model builder) and each measurement is fused at its acquisition; ``"naive"`` fuses a delayed
+measurement against the current state at its arrival.
 
-Schedule predicates depend on the unbatched scan counter ``k`` only and gate ``lax.cond``; under
-``vmap`` over runs they stay real conditionals, so sensors that are not due cost nothing. The
-per-run ``valid`` flag of each arrival is a mask.
+The schedule predicates are :mod:`urbannav.sensors.schedule`'s (the same code the engine's delay
+lines use); they depend on the unbatched scan counter ``k`` only and gate ``lax.cond``, so under
+``vmap`` over runs sensors that are not due cost nothing. The per-run ``valid`` flag of each
+arrival is a mask.
 """
 
 from __future__ import annotations
@@ -26,21 +30,23 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax import lax
 
 from urbannav.errors import InputError
-from urbannav.filters import delayed, ekf, enkf, linalg
+from urbannav.filters import registry
+from urbannav.filters.interface import Estimator, MeasModel
+from urbannav.sensors import schedule as sched
 
-KINDS = ("ekf", "enkf")
 MODES = ("clone", "acquisition", "naive")
 
 
 class FusedSensor(NamedTuple):
     """Static description of one sensor as the filter sees it.
 
-    ``idx``: measured state indices (Eq. 4's ``H`` rows select them); ``period_steps`` ≥ 1;
-    ``phase_steps`` ≥ 0: first acquisition step; ``delay_steps`` ≥ 0: arrival − acquisition.
+    ``idx``: the state indices the measurement depends on (for a linear sensor, Eq. 4's ``H``
+    rows select them); ``period_steps`` ≥ 1; ``phase_steps`` ≥ 0: first acquisition step;
+    ``delay_steps`` ≥ 0: arrival − acquisition; ``model``: the measurement model (default: the
+    linear selection of ``idx``).
     """
 
     name: str
@@ -48,6 +54,15 @@ class FusedSensor(NamedTuple):
     period_steps: int
     phase_steps: int = 0
     delay_steps: int = 0
+    model: MeasModel | None = None
+
+    @property
+    def schedule(self) -> sched.Schedule:
+        return sched.Schedule(self.period_steps, self.phase_steps, self.delay_steps)
+
+    @property
+    def meas_model(self) -> MeasModel:
+        return self.model if self.model is not None else MeasModel(idx=tuple(self.idx))
 
 
 class FilterInfo(NamedTuple):
@@ -73,31 +88,21 @@ class Filter(NamedTuple):
     slot_offsets: tuple[int, ...]
     kind: str
     mode: str
+    mean_cov: Callable[..., Any] | None = None
+    estimator: Estimator | None = None
+    options: Any = None  #: the estimator's Options (hashable)
 
 
-def _check(kind, sensors, particles, variant, mode, nx):
-    if kind not in KINDS:
-        raise InputError(f"filter kind must be one of {', '.join(KINDS)}", field="kind", value=kind)
+def _check(sensors, mode, nx):
     if mode not in MODES:
         raise InputError(f"filter mode must be one of {', '.join(MODES)}", field="mode", value=mode)
-    if kind == "enkf":
-        if variant not in enkf.VARIANTS:
-            raise InputError(
-                f"ENKF variant must be one of {', '.join(enkf.VARIANTS)}",
-                field="variant",
-                value=variant,
-            )
-        if int(particles) < 2:
-            raise InputError(
-                "the ENKF needs at least 2 particles", field="particles", value=particles
-            )
     names = set()
     for s in sensors:
         f = f"sensors.{s.name}"
         if s.name in names:
             raise InputError("sensor names must be unique", field=f, value=s.name)
         names.add(s.name)
-        if len(s.idx) == 0 or any(not 0 <= int(i) < nx for i in s.idx):
+        if (s.model is None and len(s.idx) == 0) or any(not 0 <= int(i) < nx for i in s.idx):
             raise InputError(
                 f"measured state indices must lie in 0..{nx - 1}", field=f + ".idx", value=s.idx
             )
@@ -121,186 +126,116 @@ def _check(kind, sensors, particles, variant, mode, nx):
             )
 
 
-def _diagonal_if_diagonal(Q):
-    """``diag(Q) (nx,)`` when ``Q (nx, nx)`` is a concrete diagonal matrix, else ``Q`` itself.
-
-    The ENKF then draws its process noise as ``sqrt(q_i) N(0, 1)`` row by row instead of
-    ``chol(Q) @ N(0, I)`` (an ``nx x nx`` matmul per member per step); the two agree to
-    rounding (``cov_sqrt``'s jitter). A traced ``Q`` is returned unchanged.
-    """
-    if Q.ndim != 2:
-        return Q
-    try:
-        Qn = np.asarray(Q)
-    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
-        return Q
-    if np.any(Qn != np.diag(np.diag(Qn))):
-        return Q
-    return jnp.asarray(np.diag(Qn), Q.dtype)
-
-
 def make_filter(
     kind: str,
     *,
     step_fn: Callable,
     Q,
     sensors: tuple[FusedSensor, ...],
-    particles: int = 1000,
-    variant: str = "paper",
     mode: str = "clone",
-    inflation: float = 1.0,
-    draw_initial: bool = True,
     record_gain: bool = False,
-    localize: tuple[int, ...] = (),
+    options: Any = None,
+    ensemble_step_fn: Callable | None = None,
+    **overrides: Any,
 ) -> Filter:
     """Build the filter step for the engine.
 
-    ``step_fn(x (nx,), u) -> x_next (nx,)`` one discrete step of the process model; ``Q (nx, nx)``
-    process-noise covariance per step (the ENKF also accepts its diagonal ``(nx,)``);
-    ``sensors`` static tuple of :class:`FusedSensor`; ``particles`` ENKF members ``M``;
-    ``variant`` ENKF analysis (``"paper"``, ``"exact-r"``, ``"sqrt"``); ``mode`` delay handling
-    (``"clone"``, ``"acquisition"``, ``"naive"``); ``inflation`` ENKF multiplicative inflation;
-    ``draw_initial`` (EKF only): draw the initial estimate from ``N(x0, P0)`` as the paper does
-    (Sec. III.E.1); the ENKF always draws its members from ``N(x0, P0)``.
-    ``record_gain`` (ENKF only): report per sensor the Frobenius norm of the closed-form gain
-    (``enkf.closed_form_gain``: the forecast ensemble's sample covariance, exact R) minus the
-    gain the analysis applied (Eqs. B1-B2), for Appendix B.
-    ``localize`` (ENKF only): state indices (e.g. ``(0, 1)``, horizontal position) that a sensor
-    measuring none of them may not update, in every block (``enkf.analysis``'s ``gain_mask``).
+    ``kind``: a registered estimator (``registry.kinds()``); ``options``: its Options (or a dict
+    of its keys, e.g. a scenario's ``[filter]`` table); ``overrides``: keyword arguments of the
+    estimator's ``build`` (e.g. ``particles``, ``variant``, ``localize`` for the ENKF,
+    ``draw_initial`` for the EKF). ``step_fn(x (nx,), u) -> x_next (nx,)`` one discrete step of
+    the process model; ``ensemble_step_fn`` the same step for estimators that apply it to many
+    states at once (``Estimator.ensemble_step``; e.g. the unrolled RK4), default ``step_fn``;
+    ``Q (nx, nx)`` process-noise covariance per step; ``sensors`` static tuple of
+    :class:`FusedSensor`; ``mode`` delay handling (``"clone"``, ``"acquisition"``, ``"naive"``).
+    ``record_gain``: report per sensor the Frobenius norm of the closed-form gain minus the gain
+    the analysis applied (Appendix B; estimators with a ``gain_check``, i.e. the ENKF).
 
     Returns a :class:`Filter`: ``init(key, x0 (nx,), P0 (nx, nx)) -> fstate``;
     ``step(fstate, u (nu,), k (int scalar, unbatched), arrivals, key) -> (fstate, FilterInfo)``
     with ``arrivals`` a tuple (one per sensor) of ``(z (m,), sigma (m,), valid ())``;
-    ``mean(fstate) -> (nx,)``.
+    ``mean(fstate) -> (nx,)``; ``mean_cov(fstate) -> ((nx,), (nx, nx))``.
     """
     sensors = tuple(sensors)
     Q = jnp.asarray(Q)
     nx = Q.shape[0]
-    _check(kind, sensors, particles, variant, mode, nx)
-    if record_gain and kind != "enkf":
-        raise InputError("record_gain is for the ENKF (Appendix B)", field="kind", value=kind)
+    _check(sensors, mode, nx)
+    opts = registry.make_options(kind, options)
+    est = registry.build(kind, opts, **overrides)
+    if record_gain and est.gain_check is None:
+        raise InputError(
+            "record_gain needs an estimator with a sample gain (Appendix B: the ENKF)",
+            field="kind",
+            value=kind,
+        )
+    f_step = ensemble_step_fn if (est.ensemble_step and ensemble_step_fn) else step_fn
     use_clone = mode == "clone"
-    per = [delayed.n_slots_for(s.period_steps, s.delay_steps) if use_clone else 0 for s in sensors]
+    per = [sched.max_in_flight(s.schedule) if use_clone else 0 for s in sensors]
     offsets = []
     total = 0
     for c in per:
         offsets.append(total)
         total += c
-    M = int(particles)
-    mod = ekf if kind == "ekf" else enkf
-    localize = tuple(int(i) for i in localize)
-    if localize and kind != "enkf":
-        raise InputError("localisation is for the ENKF", field="kind", value=kind)
-    if localize and variant == "sqrt":
-        raise InputError(
-            "localisation needs a stochastic ENKF variant", field="variant", value=variant
-        )
-    masks = []
-    for s in sensors:
-        if localize and not set(localize) & {int(j) for j in s.idx}:
-            mk = np.ones(nx * (1 + total))
-            for b in range(1 + total):
-                mk[[b * nx + i for i in localize]] = 0.0
-            masks.append(mk)
-        else:
-            masks.append(None)
-    Q_fore = _diagonal_if_diagonal(Q) if kind == "enkf" else Q
+    models = [s.meas_model for s in sensors]
 
     def init(key, x0, P0):
         x0 = jnp.asarray(x0)
-        P0 = jnp.asarray(P0, x0.dtype)
-        if kind == "ekf":
-            if draw_initial:
-                x0 = x0 + linalg.cov_sqrt(P0) @ jax.random.normal(key, x0.shape, x0.dtype)
-            return ekf.init(x0, P0, total)
-        return enkf.init(key, x0, P0, M, total)
-
-    def _fuse(fs, z, sigma, valid, key, slot, idx, mask):
-        if kind == "ekf":
-            return ekf.update(fs, z, idx, sigma, valid, slot=slot)
-        return enkf.analysis(
-            fs,
-            z,
-            idx,
-            sigma,
-            valid,
-            key,
-            slot=slot,
-            variant=variant,
-            inflation=inflation,
-            gain_mask=mask,
-        )
+        return est.init(key, x0, jnp.asarray(P0, x0.dtype), total)
 
     def step(fstate, u, k, arrivals, key):
         if len(arrivals) != len(sensors):
             raise ValueError(f"expected {len(sensors)} arrivals, got {len(arrivals)}")
         keys = jax.random.split(key, 1 + len(sensors))
-        if kind == "ekf":
-            fstate = ekf.predict(fstate, u, step_fn, Q)
-        else:
-            fstate = enkf.forecast(fstate, u, step_fn, Q_fore, keys[0])
-        dtype = fstate.x.dtype if kind == "ekf" else fstate.X.dtype
+        fstate = est.predict(fstate, u, f_step, Q, keys[0])
+        dtype = est.mean_std(fstate)[0].dtype
         nan = jnp.asarray(jnp.nan, dtype)
         nis_all, gerr_all, gnorm_all = [], [], []
         for i, s in enumerate(sensors):
-            z, sigma, valid = arrivals[i]
-            idx_i = tuple(int(j) for j in s.idx)
+            z, sigma, valid = arrivals[i][:3]
             c = per[i]
-            delay = s.delay_steps if mode != "acquisition" else 0
-            due = delayed.is_arrival(k, s.period_steps, s.phase_steps, delay)
+            schedule = s.schedule
             if c > 0:
-                slot = offsets[i] + delayed.slot_of(k - delay, s.period_steps, s.phase_steps, c)
+                k_acq = k - schedule.delay_steps
+                slot = offsets[i] + sched.slot_of(schedule, k_acq, c)
             else:
                 slot = None
 
-            def fuse(
-                fs,
-                z=z,
-                sigma=sigma,
-                valid=valid,
-                kk=keys[1 + i],
-                slot=slot,
-                idx=idx_i,
-                mask=masks[i],
-            ):
+            def fuse(fs, z=z, sigma=sigma, valid=valid, kk=keys[1 + i], slot=slot, mm=models[i]):
                 if slot is not None:  # a slot never filled (acquired before the start) is skipped
-                    valid = jnp.logical_and(valid, fs.occupied[slot])
-                out, inf = _fuse(fs, z, sigma, valid, kk, slot, idx, mask)
+                    valid = jnp.logical_and(valid, est.occupied(fs)[slot])
+                out, inf = est.update(fs, mm, z, sigma, valid, slot, kk)
                 if slot is not None:
-                    out = mod.release(out, slot)
+                    out = est.release(out, slot)
                 gains = ()
                 if record_gain:
-                    Kc = enkf.closed_form_gain(fs, idx, sigma, slot)
-                    ge = jnp.sqrt(jnp.sum((Kc - inf.K) ** 2))
-                    gn = jnp.sqrt(jnp.sum(Kc**2))
+                    ge, gn = est.gain_check(fs, mm, sigma, slot, inf)
                     gains = (jnp.where(valid, ge, nan), jnp.where(valid, gn, nan))
                 return out, (inf.nis.astype(dtype), *gains)
 
             skip = (nan, nan, nan) if record_gain else (nan,)
+            due = sched.is_arrival(schedule, k)
             fstate, res = lax.cond(due, fuse, lambda fs, skip=skip: (fs, skip), fstate)
             nis_all.append(res[0])
             if record_gain:
                 gerr_all.append(res[1])
                 gnorm_all.append(res[2])
             if c > 0:
-                acq = delayed.is_acquisition(k, s.period_steps, s.phase_steps)
-                slot_a = offsets[i] + delayed.slot_of(k, s.period_steps, s.phase_steps, c)
+                slot_a = offsets[i] + sched.slot_of(schedule, k, c)
                 fstate = lax.cond(
-                    acq, lambda fs, sa=slot_a: mod.clone(fs, sa), lambda fs: fs, fstate
+                    sched.is_acquisition(schedule, k),
+                    lambda fs, sa=slot_a: est.clone(fs, sa),
+                    lambda fs: fs,
+                    fstate,
                 )
-        if kind == "ekf":
-            xm, P = ekf.mean_cov(fstate)
-            sd = jnp.sqrt(jnp.clip(jnp.diag(P), 0))
-        else:
-            xm, sd = enkf.mean_std(fstate)
+        xm, sd = est.mean_std(fstate)
         nis_vec = jnp.stack(nis_all) if nis_all else jnp.zeros((0,), dtype)
         if record_gain and sensors:
             return fstate, FilterInfo(xm, sd, nis_vec, jnp.stack(gerr_all), jnp.stack(gnorm_all))
         return fstate, FilterInfo(xm, sd, nis_vec)
 
     def mean(fstate):
-        if kind == "ekf":
-            return ekf.mean_cov(fstate)[0]
-        return enkf.mean_std(fstate)[0]
+        return est.mean_std(fstate)[0]
 
-    return Filter(init, step, mean, total, tuple(offsets), kind, mode)
+    return Filter(
+        init, step, mean, total, tuple(offsets), kind, mode, est.mean_cov, est, opts
+    )

@@ -19,6 +19,7 @@ class Finding(NamedTuple):
     reproduced: bool | None  #: None: not enough data to decide
     evidence: str
     figures: tuple[str, ...]
+    key: str = ""  #: the finding's name: its explanation in :data:`WHY` (by key, not order)
 
 
 def _final(ds: xr.Dataset, st: str) -> float:
@@ -52,12 +53,13 @@ def lte_barely_changes_rms_but_shrinks_bounds(
                 f"final sigma {sa:.3f} -> {sb:.3f} m"
             )
     if not lines:
-        return Finding(claim, None, "tests 1 and 2 not run", ("fig14_lte_bounds.png",))
+        return Finding(claim, None, "tests 1 and 2 not run", ("fig14_lte_bounds.png",), "lte")
     return Finding(
         claim,
         bool(all(ok_rms) and all(ok_sig)),
         "; ".join(lines) + " (criteria: RMS change <= 25 %, sigma smaller with LTE).",
         ("fig12_open_space.png", "fig13_open_space_lte.png", "fig14_lte_bounds.png"),
+        "lte",
     )
 
 
@@ -82,13 +84,14 @@ def enkf_starts_lower_then_drifts(res: Mapping[str, Mapping[str, xr.Dataset]]) -
                 f"{t} {st}: t=0 EKF {e0:.2f} / ENKF {n0:.2f} m; t=end {ef:.2f} / {nf:.2f} m"
             )
     if not lines:
-        return Finding(claim, None, "no EKF/ENKF pairs run", ())
+        return Finding(claim, None, "no EKF/ENKF pairs run", (), "enkf")
     return Finding(
         claim,
         bool(np.mean(oks) >= 0.75),
         "; ".join(lines)
         + f" ({sum(oks)}/{len(oks)} pairs meet: ENKF t=0 < half the EKF's, final within x1.5, growing).",
         ("fig12_open_space.png", "fig15_high_canyon.png", "fig16_low_canyon.png"),
+        "enkf",
     )
 
 
@@ -107,12 +110,13 @@ def canyon_exceeds_open(res: Mapping[str, Mapping[str, xr.Dataset]]) -> Finding:
             oks.append(c > o)
             lines.append(f"{col} {st}: max open {o:.2f} m vs min canyon {c:.2f} m")
     if not lines:
-        return Finding(claim, None, "tests not run", ())
+        return Finding(claim, None, "tests not run", (), "canyon")
     return Finding(
         claim,
         bool(all(oks)),
         "; ".join(lines) + f" ({sum(oks)}/{len(oks)} comparisons have canyon > open).",
         ("fig15_high_canyon.png", "fig16_low_canyon.png"),
+        "canyon",
     )
 
 
@@ -125,7 +129,7 @@ def descending_first_best(sin: Mapping[str, xr.Dataset]) -> Finding:
     )
     need = ("sinusoid up", "sinusoid down", "constant 75 m")
     if any(n not in sin for n in need):
-        return Finding(claim, None, "sinusoid runs missing", ("fig17_sinusoids.png",))
+        return Finding(claim, None, "sinusoid runs missing", ("fig17_sinusoids.png",), "sinusoid")
     lines, oks = [], []
     for st in ("x_N", "x_E"):
         m = {n: _mean_over_time(sin[n], st) for n in need}
@@ -136,7 +140,9 @@ def descending_first_best(sin: Mapping[str, xr.Dataset]) -> Finding:
             f"{st} time-mean RMS: down {m['sinusoid down']:.2f}, up {m['sinusoid up']:.2f}, "
             f"constant {m['constant 75 m']:.2f} m"
         )
-    return Finding(claim, bool(all(oks)), "; ".join(lines) + ".", ("fig17_sinusoids.png",))
+    return Finding(
+        claim, bool(all(oks)), "; ".join(lines) + ".", ("fig17_sinusoids.png",), "sinusoid"
+    )
 
 
 def gain_error_falls_but_stays_large(
@@ -149,7 +155,7 @@ def gain_error_falls_but_stays_large(
         "stays large (Appendix B, Fig. B1)."
     )
     if len(norms) < 2:
-        return Finding(claim, None, "gain study not run", ("figB1_gain_error.png",))
+        return Finding(claim, None, "gain study not run", ("figB1_gain_error.png",), "gain")
     ns = sorted(norms)
     means = [float(np.nanmean(norms[n])) for n in ns]
     rel = float(np.nanmean(norms[ns[-1]]) / np.nanmean(gain_norm[ns[-1]]))
@@ -161,11 +167,13 @@ def gain_error_falls_but_stays_large(
         f"time-mean ||dK||_F {txt}; at N={ns[-1]} the error is {100 * rel:.0f} % of ||K||_F "
         "(criteria: strictly decreasing in N, and > 10 % of ||K|| at the largest N).",
         ("figB1_gain_error.png",),
+        "gain",
     )
 
 
-#: Why our numbers can differ from the paper's, by finding (shown when a claim is not reproduced).
-#: Each statement rests on a measurement described in docs/paper-notes.md.
+#: Why our numbers can differ from the paper's, by finding (shown when a claim is not reproduced),
+#: keyed by :attr:`Finding.key`. Each statement rests on a measurement described in
+#: docs/paper-notes.md.
 WHY = {
     "lte": (
         "With the EKF the claim holds (RMS within a few per cent, final sigma smaller with LTE). "
@@ -201,20 +209,20 @@ WHY = {
 }
 
 
-def render(findings: list[Finding], header: str, why: dict[str, str] | None = None) -> str:
-    """report.md text; ``why`` maps a finding's position key to the explanation shown when it is
-    not reproduced (default :data:`WHY`)."""
+def render(findings: list[Finding], header: str, why: Mapping[str, str] | None = None) -> str:
+    """report.md text; ``why`` maps a finding's :attr:`~Finding.key` to the explanation shown
+    when it is not reproduced (default :data:`WHY`). The order of ``why`` and of ``findings`` does
+    not matter; a finding whose key has no explanation gets none."""
     why = WHY if why is None else why
-    keys = list(why)
     out = [header, ""]
-    for i, f in enumerate(findings):
+    for f in findings:
         verdict = {True: "reproduced", False: "NOT reproduced", None: "not checked"}[f.reproduced]
         out.append(f"## {f.claim}")
         out.append("")
         out.append(f"**Verdict: {verdict}.** {f.evidence}")
-        if f.reproduced is False and i < len(keys):
+        if f.reproduced is False and f.key in why:
             out.append("")
-            out.append(f"*Why it differs:* {why[keys[i]]}")
+            out.append(f"*Why it differs:* {why[f.key]}")
         if f.figures:
             out.append("")
             out.append("Figures: " + ", ".join(f"[{p}]({p})" for p in f.figures))

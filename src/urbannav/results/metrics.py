@@ -17,7 +17,8 @@ _ANGLE_IDX = [STATE_INDEX[n] for n in ANGLE_STATES]
 def estimation_error(truth: np.ndarray, estimate: np.ndarray) -> np.ndarray:
     """``estimate - truth`` with angle differences wrapped to (-pi, pi]."""
     e = np.asarray(estimate, float) - np.asarray(truth, float)
-    e[..., _ANGLE_IDX] = np.angle(np.exp(1j * e[..., _ANGLE_IDX]))
+    w = np.angle(np.exp(1j * e[..., _ANGLE_IDX]))  # in [-pi, pi]
+    e[..., _ANGLE_IDX] = np.where(w <= -np.pi, w + 2 * np.pi, w)  # -pi -> pi: (-pi, pi]
     return e
 
 

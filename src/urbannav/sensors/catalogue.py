@@ -85,6 +85,7 @@ class SensorDefaults:
     noise_source: dict[str, str] = field(compare=False)
     source: str = ""
     camera: Camera | None = None
+    model: str = "table"  #: measurement model (``urbannav.sensors.types``)
 
 
 @dataclass(frozen=True)
@@ -162,7 +163,7 @@ def defaults(type: str) -> SensorDefaults:
     states = tuple(t["states"])
     sigma: dict[str, np.ndarray] = {}
     noise_source: dict[str, str] = {}
-    for s in states:
+    for s in t["noise"]:
         spec = t["noise"][s]
         if "model" in spec:  # vision: Eqs. 5-6
             noise_source[s] = "Eqs. 5-6 (optical flow)"
@@ -179,7 +180,8 @@ def defaults(type: str) -> SensorDefaults:
         sigma=sigma,
         noise_source=noise_source,
         source=t.get("source", ""),
-        camera=camera() if type == "vision" else None,
+        camera=camera() if t.get("model") == "optical_flow" else None,
+        model=t.get("model", "table"),
     )
 
 
@@ -218,8 +220,7 @@ def as_json_dict() -> dict[str, Any]:
     types_out: dict[str, Any] = {}
     for name, t in r["types"].items():
         noise: dict[str, Any] = {}
-        for s in t["states"]:
-            spec = t["noise"][s]
+        for s, spec in t["noise"].items():
             if "table" in spec:
                 noise[s] = {"table": spec["table"]}
             elif "model" in spec:
@@ -229,12 +230,13 @@ def as_json_dict() -> dict[str, Any]:
                     "sigma": spec["value"],
                     "unit": spec["unit"],
                     "sigma_si": spec["value"] * UNIT_TO_SI[spec["unit"]],
-                    "unit_si": STATE_UNIT[s],
+                    "unit_si": STATE_UNIT.get(s, spec["unit"]),
                     "source": spec.get("source", ""),
                 }
         types_out[name] = {
             "description": t["description"],
             "states": list(t["states"]),
+            "model": t.get("model", "table"),
             "rate_hz": t["rate_hz"],
             "delay_s": t["delay_s"],
             "noise": noise,

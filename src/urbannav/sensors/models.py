@@ -1,14 +1,8 @@
-"""Measurement models: z = H x + v, v ~ N(0, diag(sigma^2))  (Eq. 4).
+"""Measurements at the true state: z = h(x) + v, v ~ N(0, diag(sigma^2))  (Eq. 4).
 
-``H`` is a selection: ``H x = x[inst.idx]`` (``m`` measured states, Table 1). The sigma of
-each measured state comes from a ``(m, 3, 3)`` table indexed by the ALT/SL class at the TRUE
-position (Table 2 layout; Tables 5, 6 for GPS and LTE; constant tables for AHRS, ADS, IMU and
-the composites). The vision optical-flow sensor measures V_T with the sigma of Eqs. 5-6,
-
-    W = L d / f,   d = HR * pixel_pitch                                   (Eq. 5)
-    sigma_OF = sigma_px * FR * W / HR = sigma_px * FR * L * pixel_pitch / f   (Eq. 6)
-
-with L the distance to the wall on the camera's own side (``mount``).
+``h``, the sigma and the availability are the instance's measurement model's
+(:mod:`urbannav.sensors.types`): the paper's linear selections with noise by ALT/SL class
+(Tables 4-6), the optical flow of Eqs. 5-6, ranges to beacons.
 
 Everything here is a pure function, jit/vmap-able; the sensor instance is static (closed over
 or a static argument) and its noise parameters are turned into arrays of ``x_true``'s dtype.
@@ -18,18 +12,16 @@ Availability is a mask: no Python branching on traced values.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any, NamedTuple
+from collections.abc import Iterable
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 
 from urbannav.sensors import noise as _noise
 from urbannav.sensors import schedule as _schedule
-
-if TYPE_CHECKING:
-    from collections.abc import Iterable
-
-    from urbannav.sensors.suite import SensorInstance
+from urbannav.sensors import types as _types
+from urbannav.sensors.noise_params import NoiseParams
 
 
 class Env(NamedTuple):
@@ -73,23 +65,6 @@ class Measurement(NamedTuple):
     valid: jax.Array
 
 
-class NoiseParams(NamedTuple):
-    """Noise parameters of one instance as arrays (a pytree: may be traced or vmapped).
-
-    sigma_table  (m, 3, 3)  1-sigma per measured state by [ALT-1, SL-1] (unused for vision)
-    available    (3, 3)     bool, a fix exists in class [ALT-1, SL-1]
-    pixel_sigma  ()         vision: sigma_OF_pixels, px/frame (0 for other sensors)
-    flow_scale   ()         vision: FR * pixel_pitch / f, 1/s, so sigma = pixel_sigma*flow_scale*L
-    max_range_m  ()         vision: no measurement beyond this wall distance
-    """
-
-    sigma_table: jax.Array
-    available: jax.Array
-    pixel_sigma: jax.Array
-    flow_scale: jax.Array
-    max_range_m: jax.Array
-
-
 def optical_flow_sigma(
     L_m, *, pixel_sigma, frame_rate_hz, focal_length_mm, pixel_pitch_um, resolution_px
 ):
@@ -106,32 +81,12 @@ def _float_dtype(x) -> Any:
     return dt if jnp.issubdtype(dt, jnp.floating) else jnp.result_type(float)
 
 
-def _class_index(env: Env):
-    a = jnp.clip(jnp.asarray(env.alt_class, jnp.int32), 1, 3) - 1
-    s = jnp.clip(jnp.asarray(env.sl_class, jnp.int32), 1, 3) - 1
-    return a, s
+def _sigma_valid(inst, env: Env, p: NoiseParams, dtype):
+    """(sigma (m,), valid ()) of ``inst`` in ``env`` under parameters ``p``: its model's."""
+    return _types.module(inst.model).sigma_valid(inst, env, p, dtype)
 
 
-def _sigma_valid(inst: SensorInstance, env: Env, p: NoiseParams, dtype):
-    """(sigma (m,), valid ()) of ``inst`` in ``env`` under parameters ``p``."""
-    a, s = _class_index(env)
-    available = p.available[a, s]
-    if inst.vision is None:
-        return p.sigma_table[:, a, s], available
-    v = inst.vision
-    L = jnp.asarray(env.wall_left_m if v.mount == "left" else env.wall_right_m, dtype)
-    wall = jnp.isfinite(L) & (L > 0) & (L <= p.max_range_m)
-    valid = available & wall
-    if v.drop_in_intersection:
-        valid = valid & jnp.logical_not(jnp.asarray(env.in_intersection, bool))
-    L_safe = jnp.where(valid, L, jnp.ones_like(L))
-    sigma = jnp.reshape(p.pixel_sigma * p.flow_scale * L_safe, (1,))
-    return sigma, valid
-
-
-def measure(
-    inst: SensorInstance, x_true, env: Env, key, params: NoiseParams | None = None
-) -> Measurement:
+def measure(inst, x_true, env: Env, key, params: NoiseParams | None = None) -> Measurement:
     """Eq. 4 for one instance: ``z = x_true[idx] + sigma * N(0, I_m)``.
 
     x_true (12,) true state; env: ``Env`` at the true position; key: the acquisition's PRNG key
@@ -144,12 +99,12 @@ def measure(
     p = inst.params(dtype) if params is None else params
     sigma, valid = _sigma_valid(inst, env, p, dtype)
     sigma = jnp.where(valid, sigma, jnp.ones_like(sigma)).astype(dtype)
-    hx = x_true[jnp.asarray(inst.idx)].astype(dtype)
+    hx = inst.meas_model().predict(x_true).astype(dtype)
     eps = jax.random.normal(key, hx.shape, dtype)
     return Measurement(hx + sigma * eps, sigma, jnp.asarray(valid, bool))
 
 
-def filter_sigma(inst: SensorInstance, env: Env, dtype=None) -> jax.Array:
+def filter_sigma(inst, env: Env, dtype=None) -> jax.Array:
     """The 1-sigma ``(m,)`` the filter assumes for ``inst`` in ``env`` (its R = diag(sigma^2)).
 
     Equals the true sigma unless the configuration set ``filter_noise``. Where the true
@@ -161,7 +116,7 @@ def filter_sigma(inst: SensorInstance, env: Env, dtype=None) -> jax.Array:
     return jnp.where(valid, sigma, jnp.ones_like(sigma)).astype(dtype)
 
 
-def available(inst: SensorInstance, env: Env) -> jax.Array:
+def available(inst, env: Env) -> jax.Array:
     """Whether the environment allows ``inst`` a measurement at the true position (bool ``()``):
     the availability table by class, and for vision a wall in range on its side."""
     dtype = _float_dtype(env.wall_left_m)
@@ -169,7 +124,7 @@ def available(inst: SensorInstance, env: Env) -> jax.Array:
 
 
 def measure_at(
-    inst: SensorInstance, x_true, env: Env, run_key, k, params: NoiseParams | None = None
+    inst, x_true, env: Env, run_key, k, params: NoiseParams | None = None
 ) -> Measurement:
     """``measure`` with the instance's own stream (``noise``) at acquisition step ``k``;
     ``valid`` also requires ``k`` to be an acquisition step of ``inst.schedule``."""
@@ -178,8 +133,6 @@ def measure_at(
     return m._replace(valid=m.valid & _schedule.is_acquisition(inst.schedule, k))
 
 
-def measure_all(
-    instances: Iterable[SensorInstance], x_true, env: Env, run_key, k
-) -> tuple[Measurement, ...]:
+def measure_all(instances: Iterable, x_true, env: Env, run_key, k) -> tuple[Measurement, ...]:
     """``measure_at`` for every instance of a suite (static loop over the static suite)."""
     return tuple(measure_at(inst, x_true, env, run_key, k) for inst in instances)

@@ -147,5 +147,26 @@ def arrival_steps(schedule: Schedule, n_steps: int) -> np.ndarray:
 def max_in_flight(schedule: Schedule) -> int:
     """Most measurements acquired but not yet arrived at any one step (after a step's arrival
     is fused and its acquisition taken): ``ceil(delay / period)`` — the clone slots a delayed
-    filter needs for this sensor."""
+    filter needs for this sensor (0 for an undelayed one).
+
+    Acquisitions ``j`` and ``j + c`` share a slot (round robin, :func:`slot_of`); they never
+    overlap when ``c T >= d``, so ``c = ceil(d / T)`` is the smallest sufficient count."""
+    if schedule.delay_steps <= 0:
+        return 0
     return -(-schedule.delay_steps // schedule.period_steps)
+
+
+def slot_of(schedule: Schedule, k_acq, n_slots: int):
+    """Round-robin slot ``((k_a - phase) div period) mod n_slots`` of the acquisition at step
+    ``k_a`` (int or traced): the clone slot of a delayed filter, and the place of the
+    measurement in the engine's delay line. The Python int ``0`` when ``n_slots == 1``."""
+    if n_slots == 1:
+        return 0
+    j = jnp.floor_divide(jnp.asarray(k_acq) - schedule.phase_steps, schedule.period_steps)
+    return jnp.remainder(j, n_slots).astype(jnp.int32)
+
+
+def without_delay(schedule: Schedule) -> Schedule:
+    """The same schedule with ``delay_steps = 0``: the paper's "no delay" runs (Tables 9-10),
+    where every measurement is fused at its acquisition. The one place delays are zeroed."""
+    return schedule._replace(delay_steps=0)

@@ -31,11 +31,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from urbannav.errors import InputError
-from urbannav.sensors import catalogue, noise
-from urbannav.sensors.models import NoiseParams
+from urbannav.sensors import catalogue, noise, types
+from urbannav.sensors.noise_params import NoiseParams
 from urbannav.sensors.schedule import Schedule, from_seconds
-
-ANGLE_UNITS = ("rad", "rad/s")
+from urbannav.sensors.types.vision import VisionParams
 
 AVAILABILITY_PRESETS: dict[str, tuple[tuple[bool, ...], ...]] = {
     "all": ((True,) * 3,) * 3,
@@ -68,34 +67,17 @@ class SensorConfig:
     pixel_pitch_um: float | None = None
     resolution_px: int | None = None
     frame_rate_hz: float | None = None  #: FR of Eq. 6; defaults to the instance's rate_hz
-
-
-@dataclass(frozen=True)
-class VisionParams:
-    """Static optical-flow parameters of one camera (Eqs. 5-6)."""
-
-    mount: str
-    max_range_m: float
-    drop_in_intersection: bool
-    pixel_sigma: float
-    filter_pixel_sigma: float
-    focal_length_mm: float
-    pixel_pitch_um: float
-    resolution_px: int
-    frame_rate_hz: float
-
-    @property
-    def flow_scale(self) -> float:
-        """FR * pixel_pitch / f (1/s): sigma_OF = pixel_sigma * flow_scale * L (Eqs. 5-6)."""
-        return self.frame_rate_hz * self.pixel_pitch_um * 1e-6 / (self.focal_length_mm * 1e-3)
+    # range only
+    beacons: Any = None  #: [[x_N, x_E, h], ...] in m, or "city"
 
 
 @dataclass(frozen=True)
 class SensorInstance:
     """One compiled sensor: static and hashable (usable as a jit static argument).
 
-    idx: measured state indices (the selection H of Eq. 4), ``m = len(idx)``;
-    sigma_table / filter_sigma_table: ``(m, 3, 3)`` nested tuples, SI, ``[state][ALT-1][SL-1]``
+    idx: the state indices the measurement depends on (the selection H of Eq. 4 for a linear
+    model); ``m`` measured components (``len(sigma_table)``);
+    sigma_table / filter_sigma_table: ``(m, 3, 3)`` nested tuples, SI, ``[component][ALT-1][SL-1]``
     (a ``(1, 3, 3)`` table of ones for vision, whose sigma follows Eqs. 5-6);
     availability: ``(3, 3)`` bools.
     """
@@ -110,11 +92,22 @@ class SensorInstance:
     sigma_table: tuple[tuple[tuple[float, ...], ...], ...]
     filter_sigma_table: tuple[tuple[tuple[float, ...], ...], ...]
     availability: tuple[tuple[bool, ...], ...]
-    vision: VisionParams | None = None
+    model: str = "table"  #: measurement model (``urbannav.sensors.types``)
+    extra: Any = None  #: the model's static parameters (VisionParams, RangeParams, ...)
 
     @property
     def m(self) -> int:
-        return len(self.idx)
+        """Number of measured components (``len(z)``)."""
+        return len(self.sigma_table)
+
+    @property
+    def vision(self) -> VisionParams | None:
+        """The camera of an optical-flow instance (else None)."""
+        return self.extra if isinstance(self.extra, VisionParams) else None
+
+    def meas_model(self):
+        """The :class:`~urbannav.filters.interface.MeasModel` of this instance."""
+        return types.module(self.model).meas_model(self)
 
     def params(self, dtype=None, *, filter: bool = False) -> NoiseParams:
         """Noise parameters as arrays of ``dtype`` (true ones, or the filter's if ``filter``)."""
@@ -162,71 +155,6 @@ class Suite:
 # ----------------------------------------------------------------------------------------
 
 
-def _as_table(value: Any, scale: float, field_: str) -> np.ndarray:
-    """A number or a 3x3 nested list -> (3, 3) float array times ``scale``."""
-    if isinstance(value, bool):
-        raise InputError("sigma must be a number or a 3x3 table", field=field_, value=value)
-    if isinstance(value, int | float):
-        arr = np.full((3, 3), float(value))
-    else:
-        try:
-            arr = np.asarray(value, dtype=float)
-        except (TypeError, ValueError):
-            raise InputError(
-                "sigma must be a number, a 3x3 table or a Table A1 name", field=field_, value=value
-            ) from None
-        if arr.shape != (3, 3):
-            raise InputError(
-                "sigma table must be 3x3 (rows ALT-1..3, columns SL-1..3)",
-                field=field_,
-                value=value,
-            )
-    return arr * scale
-
-
-def _apply_overrides(
-    tables: dict[str, np.ndarray],
-    states: tuple[str, ...],
-    overrides: Mapping[str, Any],
-    prefix: str,
-    *,
-    strict_positive: bool,
-) -> dict[str, np.ndarray]:
-    out = {k: v.copy() for k, v in tables.items()}
-    for key, value in overrides.items():
-        if key == "pixel_sigma":
-            continue  # vision, handled by the caller
-        field_ = f"{prefix}.{key}"
-        base, in_deg = (key[:-4], True) if key.endswith("_deg") else (key, False)
-        if base == "horizontal":
-            targets = [s for s in ("x_N", "x_E") if s in states]
-        elif base == "vertical":
-            targets = [s for s in ("h",) if s in states]
-        else:
-            targets = [base] if base in states and base in tables else []
-        if not targets:
-            known = ", ".join(s for s in states if s in tables)
-            raise InputError(
-                f"not a noise of this sensor (measured states with a noise: {known})",
-                field=field_,
-                value=value,
-            )
-        for s in targets:
-            unit = catalogue.STATE_UNIT[s]
-            if in_deg and unit not in ANGLE_UNITS:
-                raise InputError(f"{s} is not an angle or rate", field=field_, value=value)
-            if isinstance(value, str):
-                arr = np.full((3, 3), catalogue.survey_value(value, s))
-            else:
-                arr = _as_table(value, math.pi / 180.0 if in_deg else 1.0, field_)
-            bad = ~np.isfinite(arr) | (arr <= 0 if strict_positive else arr < 0)
-            if bad.any():
-                what = "positive" if strict_positive else "non-negative"
-                raise InputError(f"sigma must be finite and {what}", field=field_, value=value)
-            out[s] = arr
-    return out
-
-
 def _availability(value: Any, field_: str) -> tuple[tuple[bool, ...], ...]:
     if value is None:
         return AVAILABILITY_PRESETS["all"]
@@ -256,74 +184,9 @@ def _availability(value: Any, field_: str) -> tuple[tuple[bool, ...], ...]:
     return tuple(tuple(bool(b) for b in r) for r in rows)
 
 
-def _positive(value: Any, field_: str, *, allow_inf: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError("must be a number", field=field_, value=value) from None
-    if math.isnan(v) or v <= 0 or (math.isinf(v) and not allow_inf):
-        raise InputError("must be a positive number", field=field_, value=value)
-    return v
-
-
-_VISION_FIELDS = (
-    "mount",
-    "max_range_m",
-    "in_intersection",
-    "pixel_sigma",
-    "focal_length_mm",
-    "pixel_pitch_um",
-    "resolution_px",
-    "frame_rate_hz",
-)
-
-
-def _vision(cfg: SensorConfig, rate_hz: float, prefix: str) -> VisionParams:
-    cam = catalogue.camera()
-    if cfg.mount not in ("left", "right"):
-        raise InputError(
-            'a vision sensor needs mount = "left" or "right"',
-            field=f"{prefix}.mount",
-            value=cfg.mount,
-        )
-    policy = cam.in_intersection if cfg.in_intersection is None else cfg.in_intersection
-    if policy not in ("keep", "drop"):
-        raise InputError(
-            'must be "keep" or "drop"', field=f"{prefix}.in_intersection", value=policy
-        )
-
-    def pick(name: str, default: float, *, allow_inf: bool = False) -> float:
-        v = getattr(cfg, name)
-        return _positive(default if v is None else v, f"{prefix}.{name}", allow_inf=allow_inf)
-
-    px = pick("pixel_sigma", cam.pixel_sigma)
-    if "pixel_sigma" in cfg.noise:
-        px = _positive(cfg.noise["pixel_sigma"], f"{prefix}.noise.pixel_sigma")
-    fpx = px
-    if "pixel_sigma" in cfg.filter_noise:
-        fpx = _positive(cfg.filter_noise["pixel_sigma"], f"{prefix}.filter_noise.pixel_sigma")
-    res = pick("resolution_px", cam.resolution_px)
-    if res != int(res):
-        raise InputError("must be a whole number", field=f"{prefix}.resolution_px", value=res)
-    return VisionParams(
-        mount=cfg.mount,
-        max_range_m=pick("max_range_m", cam.max_range_m, allow_inf=True),
-        drop_in_intersection=policy == "drop",
-        pixel_sigma=px,
-        filter_pixel_sigma=fpx,
-        focal_length_mm=pick("focal_length_mm", cam.focal_length_mm),
-        pixel_pitch_um=pick("pixel_pitch_um", cam.pixel_pitch_um),
-        resolution_px=int(res),
-        frame_rate_hz=pick("frame_rate_hz", rate_hz),
-    )
-
-
-def _nested(arrs: list[np.ndarray]) -> tuple[tuple[tuple[float, ...], ...], ...]:
-    return tuple(tuple(tuple(float(x) for x in row) for row in a) for a in arrs)
-
-
 def build_instance(cfg: SensorConfig, dt_s: float) -> SensorInstance:
-    """Compile one enabled configuration (see ``build_suite``)."""
+    """Compile one enabled configuration (see ``build_suite``); the measurement model of the
+    type (``urbannav.sensors.types``) resolves its components and noise."""
     prefix = f"sensors.{cfg.name}"
     if cfg.type not in catalogue.sensor_types():
         raise InputError(
@@ -332,19 +195,15 @@ def build_instance(cfg: SensorConfig, dt_s: float) -> SensorInstance:
             value=cfg.type,
         )
     d = catalogue.defaults(cfg.type)
-    if cfg.type != "vision":
-        for name in _VISION_FIELDS:
-            if getattr(cfg, name) is not None:
-                raise InputError(
-                    "only a vision sensor takes this setting",
-                    field=f"{prefix}.{name}",
-                    value=getattr(cfg, name),
-                )
-        for which in ("noise", "filter_noise"):
-            if "pixel_sigma" in getattr(cfg, which):
-                raise InputError(
-                    "only a vision sensor takes pixel_sigma", field=f"{prefix}.{which}.pixel_sigma"
-                )
+    mod = types.module(d.model)
+    for name in types.all_fields():
+        if name not in mod.FIELDS and getattr(cfg, name) is not None:
+            owners = [t for t in catalogue.sensor_types() if _takes(t, name)]
+            raise InputError(
+                f"only a {' or '.join(owners)} sensor takes this setting",
+                field=f"{prefix}.{name}",
+                value=getattr(cfg, name),
+            )
     rate = d.rate_hz if cfg.rate_hz is None else cfg.rate_hz
     delay = d.delay_s if cfg.delay_s is None else cfg.delay_s
     sched = from_seconds(
@@ -355,37 +214,39 @@ def build_instance(cfg: SensorConfig, dt_s: float) -> SensorInstance:
         round_to_steps=cfg.round_to_steps,
         field_prefix=prefix,
     )
-    true = _apply_overrides(d.sigma, d.states, cfg.noise, f"{prefix}.noise", strict_positive=False)
-    filt = _apply_overrides(
-        true, d.states, cfg.filter_noise, f"{prefix}.filter_noise", strict_positive=True
-    )
-    vision = None
-    if cfg.type == "vision":
-        vision = _vision(cfg, float(rate), prefix)
-        true_t = filt_t = [np.ones((3, 3))]
-    else:
-        if (np.asarray([filt[s] for s in d.states]) <= 0).any():
-            bad = [s for s in d.states if (filt[s] <= 0).any()]
-            raise InputError(
-                "the filter's sigma must be positive; set filter_noise for these states",
-                field=f"{prefix}.filter_noise",
-                value=bad,
-            )
-        true_t = [true[s] for s in d.states]
-        filt_t = [filt[s] for s in d.states]
+    res = mod.configure(cfg, d, float(rate), prefix)
     return SensorInstance(
         name=cfg.name,
         type=cfg.type,
-        states=d.states,
-        idx=d.idx,
+        states=res.states,
+        idx=res.idx,
         schedule=sched,
         rate_hz=float(rate),
         delay_s=float(delay),
-        sigma_table=_nested(true_t),
-        filter_sigma_table=_nested(filt_t),
+        sigma_table=res.sigma_table,
+        filter_sigma_table=res.filter_sigma_table,
         availability=_availability(cfg.availability, f"{prefix}.availability"),
-        vision=vision,
+        model=d.model,
+        extra=res.extra,
     )
+
+
+def _takes(sensor_type: str, name: str) -> bool:
+    return name in types.module(catalogue.defaults(sensor_type).model).FIELDS
+
+
+def needs_city(suite: Suite) -> bool:
+    """Whether some instance's model binds data from the city (:func:`resolve_suite`)."""
+    return any(hasattr(types.module(i.model), "resolve") for i in suite)
+
+
+def resolve_suite(suite: Suite, city) -> Suite:
+    """Bind what the sensors' models take from the city (e.g. range beacons on its antennas)."""
+    out = []
+    for inst in suite:
+        mod = types.module(inst.model)
+        out.append(mod.resolve(inst, city) if hasattr(mod, "resolve") else inst)
+    return Suite(tuple(out), suite.dt_s)
 
 
 def build_suite(configs: Sequence[SensorConfig], dt_s: float) -> Suite:

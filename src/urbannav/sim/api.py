@@ -9,6 +9,7 @@ from pathlib import Path
 
 import xarray as xr
 
+from urbannav import precision
 from urbannav.config import Scenario
 from urbannav.results.store import check_writable, write_result
 from urbannav.sim.dataset import to_dataset
@@ -32,16 +33,24 @@ def run_study(
     on_chunk: Callable[[int, int], None] | None = None,
     cache: RunnerCache | None = None,
     model: Model | None = None,
+    log: Callable[[str], None] | None = None,
 ) -> xr.Dataset:
     """Simulate ``scenario`` (``[montecarlo]`` runs, chunks, seed) and, if ``out_dir`` is given,
     write the result there atomically. Returns the Dataset.
 
     ``cache`` shares compiled closed loops between calls; ``model`` a prebuilt
-    :func:`build_model` of ``scenario`` (e.g. with a padded city)."""
+    :func:`build_model` of ``scenario`` (e.g. with a padded city). ``log(text)``: messages
+    (a saved chunk of an interrupted run that had to be computed again).
+
+    The precision is the scenario's ``[montecarlo] precision``: a float64 study is built and run
+    with JAX's 64-bit mode on in this thread (:func:`urbannav.precision.x64_scope`); a prebuilt
+    ``model`` whose arrays are not of its precision is refused (exit 2)."""
     if out_dir is not None:
         check_writable(out_dir, overwrite=overwrite)
-    if model is None:
-        model = build_model(scenario)
+    with precision.x64_scope(precision.needs_x64(scenario)):
+        if model is None:
+            model = build_model(scenario)
+        precision.check_model(model)
     mc = scenario.montecarlo
     pdir = partial_dir_for(out_dir) if out_dir is not None else None
     if pdir is not None and pdir.exists() and overwrite and not resume:
@@ -56,6 +65,7 @@ def run_study(
         resume=resume,
         on_chunk=on_chunk,
         runner=cache.get(model) if cache is not None else None,
+        log=log,
     )
     elapsed = time.perf_counter() - t0
     ds = to_dataset(rec, model, seed=mc.seed)

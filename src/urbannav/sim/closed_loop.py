@@ -1,12 +1,15 @@
 """The closed loop of Fig. 5 as one jitted ``lax.scan`` over the integer clock.
 
-Step ``k -> k+1`` (``t = k dt``), carry = (true state x_k, filter state, sensor delay lines):
+Step ``k -> k+1`` (``t = k dt``), carry :class:`Carry` (true state x_k, estimator state, one
+delay line per sensor, NIS sums), in named stages:
 
 1. controller on the previous estimate (Eq. 3): ``u_k = K_k (x_cmd_k - x̂_k) + u_ff_k``, saturated;
-2. truth: ``x_{k+1} = RK4(x_k, u_k, dt)`` (+ optional truth process noise, Eq. 7);
+2. truth step: ``x_{k+1} = truth_step(x_k, u_k, env, key)``, RK4 of Eq. 1 (+ optional truth
+   process noise, Eq. 7);
 3. environment at the TRUE position (ALT/SL classes, Figs. 8-9; wall distances for Eq. 5);
-4. each sensor due at ``k+1`` acquires from the truth (Eq. 4) into its delay line;
-5. the filter predicts with ``u_k`` and fuses the measurements that ARRIVE at ``k+1``
+4. sensors: each sensor due at ``k+1`` acquires from the truth (its measurement model) into its
+   delay line (:mod:`urbannav.sensors.delay_line`); the arrivals at ``k+1`` are read out;
+5. estimator: predicts with ``u_k`` and fuses the measurements that ARRIVE at ``k+1``
    (stochastic cloning of Sec. III.E for delayed sensors, in ``mode='clone'``).
 
 The scan is nested: an outer scan over the recording grid (every ``record_every`` steps) and an
@@ -22,14 +25,33 @@ import jax
 import jax.numpy as jnp
 from jax import lax
 
+from urbannav.city.classify import classify
+from urbannav.city.geometry import wall_distance
+from urbannav.sensors import delay_line
+from urbannav.sensors import models as smodels
+from urbannav.sensors import noise as snoise
 from urbannav.sim.model import Arrays, Model
 from urbannav.states import PSI, XE, XN
 from urbannav.states import H as H_IDX
+from urbannav.vehicle import guidance, integrate
+from urbannav.vehicle.dynamics import derivatives
 
 # Domains that separate the run key's streams (sensors use their own, see sensors.noise).
 _FILTER_DOMAIN = 0x5EED_F11
 _INIT_DOMAIN = 0x5EED_1A1
 _TRUTH_DOMAIN = 0x5EED_7A7
+
+
+class Carry(NamedTuple):
+    """The scan carry of one run: the true state ``x (12,)``, the estimator's state, one
+    :class:`~urbannav.sensors.delay_line.DelayLine` per sensor, and per-sensor sums of NIS and
+    fusion counts ``(n_sensors,)``."""
+
+    x: Any
+    fstate: Any
+    lines: tuple
+    nis_sum: Any
+    nis_count: Any
 
 
 class Record(NamedTuple):
@@ -55,27 +77,35 @@ class Record(NamedTuple):
 
 def environment(city, x, *, max_range_m=jnp.inf):
     """Env (sensors.models.Env) at the true state ``x (12,)``: classes and wall distances."""
-    from urbannav.city.classify import classify
-    from urbannav.city.geometry import wall_distance
-    from urbannav.sensors.models import make_env
-
     pos = jnp.stack([x[XN], x[XE], x[H_IDX]])
     alt, sl = classify(city, pos)
     left = wall_distance(city, pos, x[PSI], -1, max_range_m)
     right = wall_distance(city, pos, x[PSI], 1, max_range_m)
-    return make_env(alt, sl, left, right)
+    return smodels.make_env(alt, sl, left, right)
 
 
-def _covariance(model: Model, fstate):
-    from urbannav.filters import ekf, enkf
+def make_truth_step(model: Model):
+    """``truth_step(x (12,), u (4,), env, key) -> x_next (12,)``: the true aircraft over one step.
 
-    if model.filt.kind == "ekf":
-        return ekf.mean_cov(fstate)
-    return enkf.mean_cov(fstate)
+    ``x_{k+1} = RK4(f, x_k, u_k, dt)`` of the nonlinear model (Eq. 1), plus, with
+    ``vehicle.truth_process_noise``, ``sqrt(Q_truth) * N(0, I)`` (Eq. 7's ``w``). ``env`` is the
+    air the aircraft flies in (``None``: still air, the paper's case); the place where wind and
+    turbulence enter the dynamics. ``key``: this step's key of the truth stream.
+    """
+    dt = model.dt_s
+    truth_noise = bool(model.scenario.vehicle.truth_process_noise)
+
+    def truth_step(x, u, env, key, *, params, q_sd):
+        x_next = integrate.rk4_step_looped(derivatives, x, u, dt, params)
+        if truth_noise:  # static: no draws at all when the truth is deterministic
+            x_next = x_next + q_sd * jax.random.normal(key, x.shape, x.dtype)
+        return x_next
+
+    return truth_step
 
 
-def _nees(model: Model, fstate, x_true):
-    xm, P = _covariance(model, fstate)
+def _nees(xm, P, x_true):
+    """``eᵀ P⁻¹ e`` with ``e = x_true - x̂`` (heading difference wrapped to (-π, π])."""
     e = x_true - xm
     e = e.at[PSI].set(jnp.angle(jnp.exp(1j * e[PSI])).astype(e.dtype))
     return e @ jnp.linalg.solve(P, e)
@@ -86,42 +116,14 @@ def make_run(model: Model, *, record_gain: bool = False):
 
     ``record_gain`` (ENKF only): also record, per step, the Frobenius norm of the closed-form
     minus the ensemble gain of the sensors fused at that step (Appendix B)."""
-    from urbannav.sensors import models as smodels
-    from urbannav.sensors import noise as snoise
-    from urbannav.vehicle import guidance, integrate
-    from urbannav.vehicle.dynamics import derivatives
-
     suite = model.suite
     schedules = model.schedules
     filt = model.filt
-    dt = model.dt_s
     R = model.record_every
     n_rec = model.n_steps // R
     dtype = model.dtype
     n_s = len(suite)
-    nbuf = [s.delay_steps // s.period_steps + 1 for s in schedules]
-    truth_noise = bool(model.scenario.vehicle.truth_process_noise)
-
-    def acquire(i, k, x, env, skey, buf):
-        """Sensor i at step k: measure if due, store in its delay line, read what arrives."""
-        inst, sch = suite[i], schedules[i]
-        acq = (k >= sch.phase_steps) & ((k - sch.phase_steps) % sch.period_steps == 0)
-
-        def do(b):
-            meas = smodels.measure(inst, x, env, snoise.acquisition_key(skey, k))
-            j = ((k - sch.phase_steps) // sch.period_steps) % nbuf[i]
-            return (
-                b[0].at[j].set(meas.z.astype(dtype)),
-                b[1].at[j].set(smodels.filter_sigma(inst, env, dtype)),
-                b[2].at[j].set(meas.valid),
-            )
-
-        buf = lax.cond(acq, do, lambda b: b, buf)
-        ka = k - sch.delay_steps
-        ja = ((ka - sch.phase_steps) // sch.period_steps) % nbuf[i]
-        arrived = (ka >= sch.phase_steps) & ((ka - sch.phase_steps) % sch.period_steps == 0)
-        z, sig, val = buf[0][ja], buf[1][ja], buf[2][ja] & arrived
-        return buf, (z, sig, val)
+    truth_step = make_truth_step(model)
 
     def run(arrays: Arrays, key):
         params = arrays.params
@@ -131,34 +133,40 @@ def make_run(model: Model, *, record_gain: bool = False):
         k_truth = jax.random.fold_in(key, _TRUTH_DOMAIN)
         skeys = [snoise.sensor_key(key, inst.name) for inst in suite]
         x0 = arrays.x0
-        fstate = filt.init(k_init, x0, arrays.P0)
-        bufs = tuple(
-            (
-                jnp.zeros((nbuf[i], len(inst.idx)), dtype),
-                jnp.ones((nbuf[i], len(inst.idx)), dtype),
-                jnp.zeros((nbuf[i],), bool),
-            )
-            for i, inst in enumerate(suite)
-        )
         q_sd = jnp.sqrt(arrays.Q_truth)
 
-        def one_step(carry, k):
-            x, fs, bufs, nis_sum, nis_cnt = carry
-            x_hat = filt.mean(fs)
+        def sense(i, k, x, env, line):
+            """Stage 4 for sensor i at step k: acquire if due (into its delay line), read what
+            arrives."""
+            inst, sch = suite[i], schedules[i]
+
+            def measure():
+                meas = smodels.measure(inst, x, env, snoise.acquisition_key(skeys[i], k))
+                return meas.z, smodels.filter_sigma(inst, env, dtype), meas.valid
+
+            line = delay_line.push(line, sch, k, measure)
+            return line, delay_line.read(line, sch, k)
+
+        def one_step(c: Carry, k) -> tuple[Carry, Any]:
+            # 1. controller on the previous estimate (Eq. 3)
+            x_hat = filt.mean(c.fstate)
             u = guidance.control(arrays.x_cmd[k], arrays.u_ff[k], arrays.K[k], x_hat, params)
-            x_next = integrate.rk4_step_looped(derivatives, x, u, dt, params)
-            if truth_noise:  # static: no draws at all when the truth is deterministic
-                w = jax.random.normal(jax.random.fold_in(k_truth, k), x.shape, dtype)
-                x_next = x_next + q_sd * w
+            # 2. truth step
+            x_next = truth_step(
+                c.x, u, None, jax.random.fold_in(k_truth, k), params=params, q_sd=q_sd
+            )
             k1 = k + 1
+            # 3. environment at the true position
             env = environment(city, x_next)
-            new_bufs = []
-            arrivals = []
+            # 4. sensors: acquisitions into the delay lines, arrivals out
+            lines, arrivals = [], []
             for i in range(n_s):
-                b, arr = acquire(i, k1, x_next, env, skeys[i], bufs[i])
-                new_bufs.append(b)
+                line, arr = sense(i, k1, x_next, env, c.lines[i])
+                lines.append(line)
                 arrivals.append(arr)
-            fs, info = filt.step(fs, u, k1, tuple(arrivals), jax.random.fold_in(k_filt, k1))
+            # 5. estimator: predict with u, fuse the arrivals
+            fs, info = filt.step(c.fstate, u, k1, tuple(arrivals), jax.random.fold_in(k_filt, k1))
+            nis_sum, nis_cnt = c.nis_sum, c.nis_count
             if n_s:
                 fused = jnp.isfinite(info.nis)
                 nis_sum = nis_sum + jnp.where(fused, info.nis, 0.0)
@@ -168,29 +176,39 @@ def make_run(model: Model, *, record_gain: bool = False):
                 ge = jnp.where(jnp.isfinite(info.gain_error), info.gain_error, 0.0)
                 gn = jnp.where(jnp.isfinite(info.gain_norm), info.gain_norm, 0.0)
                 ys = (jnp.sqrt(jnp.sum(ge**2)), jnp.sqrt(jnp.sum(gn**2)))
-            return (x_next, fs, tuple(new_bufs), nis_sum, nis_cnt), ys
+            return Carry(x_next, fs, tuple(lines), nis_sum, nis_cnt), ys
 
         def snapshot(x, fs):
-            xm, P = _covariance(model, fs)
+            xm, P = filt.mean_cov(fs)
             env = environment(city, x)
             avail = [smodels.available(inst, env) for inst in suite]
             av = jnp.stack(avail) if avail else jnp.zeros((0,), bool)
             sd = jnp.sqrt(jnp.clip(jnp.diag(P), 0))
-            return (x, xm, sd, _nees(model, fs, x), env.alt_class, env.sl_class, av)
+            return (x, xm, sd, _nees(xm, P, x), env.alt_class, env.sl_class, av)
 
-        def block(carry, j):
+        def block(c: Carry, j):
             ks = j * R + jnp.arange(R)
-            carry, ys = lax.scan(one_step, carry, ks)
-            return carry, (snapshot(carry[0], carry[1]), ys)
+            c, ys = lax.scan(one_step, c, ks)
+            return c, (snapshot(c.x, c.fstate), ys)
 
-        carry0 = (x0, fstate, bufs, jnp.zeros((n_s,), dtype), jnp.zeros((n_s,), jnp.int32))
+        fstate = filt.init(k_init, x0, arrays.P0)
+        carry0 = Carry(
+            x=x0,
+            fstate=fstate,
+            lines=tuple(
+                delay_line.empty(sch, inst.m, dtype)
+                for inst, sch in zip(suite, schedules, strict=True)
+            ),
+            nis_sum=jnp.zeros((n_s,), dtype),
+            nis_count=jnp.zeros((n_s,), jnp.int32),
+        )
         first = snapshot(x0, fstate)
         carry, (recs, ys) = lax.scan(block, carry0, jnp.arange(n_rec))
         stacked = [jnp.concatenate([f[None], r], axis=0) for f, r in zip(first, recs, strict=True)]
         gains = {}
         if record_gain:
             gains = {"gain_error": ys[0].reshape(-1), "gain_norm": ys[1].reshape(-1)}
-        return Record(*stacked, nis_sum=carry[3], nis_count=carry[4], **gains)
+        return Record(*stacked, nis_sum=carry.nis_sum, nis_count=carry.nis_count, **gains)
 
     return run
 

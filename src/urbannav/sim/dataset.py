@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 import numpy as np
@@ -54,7 +55,8 @@ def to_dataset(rec: dict[str, np.ndarray], model: Model, *, seed: int) -> xr.Dat
         "seed": int(seed),
         "filter_kind": s.filter.kind,
         "filter_mode": model.mode,
-        "particles": int(s.filter.particles) if s.filter.kind == "enkf" else 0,
+        "particles": int(getattr(model.filt.options, "particles", 0)),
+        "filter_options": json.dumps(model.filt.options.model_dump()),
         "dt_s": model.dt_s,
         "dtype": np.dtype(model.dtype).name,
         "nees_band_95": list(metrics.nees_band(runs)),

@@ -9,15 +9,25 @@ program).
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any, NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
+from urbannav.city.build import city_from_spec
+from urbannav.city.generate import PRESETS
 from urbannav.config import Scenario
 from urbannav.errors import InputError
 from urbannav.filters.fusion import Filter, FusedSensor, make_filter
+from urbannav.sensors.schedule import without_delay
+from urbannav.sensors.suite import SensorConfig, needs_city, resolve_suite
+from urbannav.sensors.suite import build_suite as _build
 from urbannav.states import N_STATES
+from urbannav.vehicle import guidance, integrate
+from urbannav.vehicle.dynamics import derivatives
+from urbannav.vehicle.params import aircraft
 
 
 class Arrays(NamedTuple):
@@ -84,15 +94,12 @@ def city_spec(scenario: Scenario) -> dict[str, Any]:
 
 def build_city(scenario: Scenario, base_dir: str | None = None):
     """The scenario's city (Sec. III.B) as the city subpackage's pytree."""
-    from urbannav.city.build import city_from_spec
 
     return city_from_spec(city_spec(scenario), base_dir=base_dir)
 
 
 def build_suite(scenario: Scenario):
     """Sensor instances of the scenario (Tables 1, 4-6), disabled ones dropped."""
-    from urbannav.sensors.suite import SensorConfig
-    from urbannav.sensors.suite import build_suite as _build
 
     configs = []
     for name, s in scenario.sensors.items():
@@ -102,10 +109,14 @@ def build_suite(scenario: Scenario):
 
 
 def build_guidance(scenario: Scenario, params):
-    """Guidance plan (commanded state, feed-forward input, gains per step)."""
-    from urbannav.vehicle import guidance
+    """Guidance plan (commanded state, feed-forward input, gains per step). ``profile =
+    "route"``: :func:`urbannav.city.routing.plan_for_scenario` (route in the city, checks)."""
 
     g = scenario.guidance
+    if g.profile == "route":
+        from urbannav.city.routing import plan_for_scenario
+
+        return plan_for_scenario(scenario, params)
     return guidance.plan(
         g.profile,
         params=params,
@@ -135,12 +146,10 @@ def check_scenario(scenario: Scenario, base_dir: str | None = None) -> None:
     the sensor suite builds (noise keys, whole steps), the aircraft parameter set and overrides
     exist, the city preset/generator/loader is valid (generated cities are built; a loader's file
     must exist). Raises :class:`InputError` naming the field."""
-    from pathlib import Path
 
-    from urbannav.city.generate import PRESETS
-    from urbannav.vehicle.params import aircraft
-
-    build_suite(scenario)
+    suite = build_suite(scenario)
+    if needs_city(suite):  # e.g. range beacons on the city's antennas: bind them now
+        resolve_suite(suite, build_city(scenario, base_dir))
     aircraft(scenario.vehicle.params, **scenario.vehicle.overrides)
     c = scenario.city
     if c.preset is not None:
@@ -178,9 +187,6 @@ def build_model(
     ``record_gain``: the ENKF also reports its gain error per sensor (Appendix B).
     ``plan``, ``city``: a guidance plan / city already built for this scenario's ``[guidance]``
     and ``[city]`` (studies that differ only in the filter share them)."""
-    from urbannav.vehicle import integrate
-    from urbannav.vehicle.dynamics import derivatives
-    from urbannav.vehicle.params import aircraft
 
     mc = scenario.montecarlo
     if dtype is None:
@@ -196,18 +202,21 @@ def build_model(
     params = aircraft(scenario.vehicle.params, **scenario.vehicle.overrides)
     city = build_city(scenario) if city is None else city
     plan = build_guidance(scenario, params) if plan is None else plan
-    suite = build_suite(scenario)
+    suite = resolve_suite(build_suite(scenario), city)
     mode = filter_mode(scenario.filter.delay_compensation)
     schedules = []
     fused = []
     for inst in suite:
-        sch = inst.schedule
-        if mode == "acquisition":
-            sch = type(sch)(sch.period_steps, sch.phase_steps, 0)
+        sch = without_delay(inst.schedule) if mode == "acquisition" else inst.schedule
         schedules.append(sch)
         fused.append(
             FusedSensor(
-                inst.name, tuple(inst.idx), sch.period_steps, sch.phase_steps, sch.delay_steps
+                inst.name,
+                tuple(inst.idx),
+                sch.period_steps,
+                sch.phase_steps,
+                sch.delay_steps,
+                inst.meas_model(),
             )
         )
     x0 = np.asarray(scenario.vehicle.initial_state.as_list(scenario.guidance.alt_m), float)
@@ -218,30 +227,29 @@ def build_model(
     dt = mc.dt_s
 
     f = scenario.filter
-    # The EKF differentiates one state's step (jacfwd): the looped RK4 compiles to a quarter of
-    # the program; the ENKF integrates (12, M) ensembles: the unrolled RK4 fuses across members.
-    rk4 = integrate.rk4_step if f.kind == "enkf" else integrate.rk4_step_looped
 
+    # One state's step (the EKF differentiates it with jacfwd): the looped RK4 compiles to a
+    # quarter of the program; estimators that step many states at once (ensembles) get the
+    # unrolled RK4, which XLA fuses across members.
     def step_fn(x, u, _p=params):
-        return rk4(derivatives, x, u, dt, _p)
+        return integrate.rk4_step_looped(derivatives, x, u, dt, _p)
+
+    def ensemble_step_fn(x, u, _p=params):
+        return integrate.rk4_step(derivatives, x, u, dt, _p)
 
     filt = make_filter(
         f.kind,
         step_fn=step_fn,
+        ensemble_step_fn=ensemble_step_fn,
         Q=jnp.asarray(Q, dtype),
         sensors=tuple(fused),
-        particles=f.particles,
-        variant=f.enkf_variant,
         mode=mode,
-        inflation=f.inflation,
         record_gain=record_gain,
-        localize=(0, 1) if (f.kind == "enkf" and f.localization == "position") else (),
+        options=f.options(),
     )
 
     def cast(a):
         return jnp.asarray(a, dtype)
-
-    import jax
 
     arrays = Arrays(
         x_cmd=cast(plan.x_cmd),

@@ -9,6 +9,16 @@ chunks run at once. A chunk (the unit of saving and resuming, ``chunk_runs`` run
 micro-batches; a short one is padded with the keys of the following run indices (computed and
 discarded). Completed chunks are saved as ``.npz`` files in a partial folder, so an interrupted
 study keeps them and ``resume`` computes only the missing ones.
+
+Resuming never mixes results of different studies: the partial folder records a fingerprint of
+the scenario (seed and runs included), the chunking, the dtype and the micro-batch, and a resume
+with another one is refused (exit 2). Each chunk file carries the fingerprint, its run range and
+a SHA-256 digest of its arrays; a chunk that cannot be read or does not match is computed again
+(and reported through ``log``), never used.
+
+The precision is the model's (``[montecarlo] precision``): :func:`compute_runs` runs a float64
+model with JAX's 64-bit mode on in this thread and refuses one that would silently compute in
+float32 (:mod:`urbannav.precision`).
 """
 
 from __future__ import annotations
@@ -22,6 +32,7 @@ from typing import Any
 import jax
 import numpy as np
 
+from urbannav import precision
 from urbannav.errors import InputError
 from urbannav.sim.closed_loop import Record, make_chunk_runner
 from urbannav.sim.model import Model
@@ -50,10 +61,51 @@ def _fingerprint(model: Model, runs: int, chunk_runs: int, seed: int) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _save_chunk(path: Path, rec: dict[str, np.ndarray]) -> None:
+_META = "_meta"
+
+
+def _digest(rec: dict[str, np.ndarray]) -> str:
+    """SHA-256 of a chunk's arrays (names, dtypes, shapes and bytes)."""
+    h = hashlib.sha256()
+    for k in sorted(rec):
+        a = np.ascontiguousarray(rec[k])
+        h.update(f"{k}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _save_chunk(path: Path, rec: dict[str, np.ndarray], meta: dict[str, Any] | None = None) -> None:
+    """Write one chunk atomically (temporary file, then rename), with its ``meta`` (fingerprint,
+    run range) and the digest of its arrays."""
     tmp = path.with_suffix(".tmp.npz")
-    np.savez(tmp, **rec)
+    meta = {**(meta or {}), "sha256": _digest(rec)}
+    np.savez(tmp, **rec, **{_META: np.array(json.dumps(meta, sort_keys=True))})
     tmp.rename(path)
+
+
+def _load_chunk(
+    path: Path, fingerprint: str, start: int, stop: int
+) -> tuple[dict[str, np.ndarray] | None, str]:
+    """A saved chunk if it is readable and is runs ``start..stop-1`` of this study, else
+    ``(None, why)``."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            rec = {k: z[k] for k in z.files}  # reads every member (the zip CRC is checked)
+    except Exception as ex:  # noqa: BLE001  # any unreadable file is recomputed
+        return None, f"unreadable ({type(ex).__name__}: {ex})"
+    try:
+        meta = json.loads(str(rec.pop(_META)))
+    except (KeyError, ValueError, TypeError):
+        return None, "no valid chunk metadata"
+    if meta.get("fingerprint") != fingerprint:
+        return None, "made by another study"
+    if (meta.get("start"), meta.get("stop")) != (start, stop):
+        return None, f"holds runs {meta.get('start')}..{meta.get('stop')}, not {start}..{stop}"
+    if meta.get("sha256") != _digest(rec):
+        return None, "its arrays do not match their digest"
+    if not rec or any(v.shape[:1] != (stop - start,) for v in rec.values()):
+        return None, "wrong number of runs"
+    return rec, ""
 
 
 def compute_runs(
@@ -63,10 +115,14 @@ def compute_runs(
     micro-batches of :data:`MICRO_BATCH`; the same arrays whatever ``start`` and ``stop``."""
     n = stop - start
     pieces = []
-    for b0 in range(start, stop, MICRO_BATCH):
-        out: Record = runner(model.arrays, run_keys(seed, b0, b0 + MICRO_BATCH))
-        pieces.append({k: np.asarray(v) for k, v in out._asdict().items() if v is not None})
-    return {k: np.concatenate([p[k] for p in pieces])[:n] for k in pieces[0]}
+    with precision.x64_scope(precision.needs_x64(model.dtype)):
+        precision.check_model(model)
+        for b0 in range(start, stop, MICRO_BATCH):
+            out: Record = runner(model.arrays, run_keys(seed, b0, b0 + MICRO_BATCH))
+            pieces.append({k: np.asarray(v) for k, v in out._asdict().items() if v is not None})
+    rec = {k: np.concatenate([p[k] for p in pieces])[:n] for k in pieces[0]}
+    precision.check_record(rec, model)
+    return rec
 
 
 def simulate(
@@ -79,13 +135,17 @@ def simulate(
     resume: bool = False,
     on_chunk: Callable[[int, int], None] | None = None,
     runner: Callable | None = None,
+    log: Callable[[str], None] | None = None,
 ) -> dict[str, np.ndarray]:
     """Run ``runs`` Monte Carlo runs of ``model``; returns the Record fields stacked over runs.
 
     ``partial_dir``: where completed chunks are kept (created; must be new unless ``resume``).
     ``on_chunk(done_runs, total_runs)`` is called after each chunk (progress bars).
     ``runner``: a compiled ``make_chunk_runner`` to reuse (same static structure as ``model``).
+    ``log(text)``: told about a saved chunk that had to be computed again.
     """
+    with precision.x64_scope(precision.needs_x64(model.dtype)):
+        precision.check_model(model)  # before any folder is touched
     runner = make_chunk_runner(model) if runner is None else runner
     bounds = chunk_bounds(runs, chunk_runs)
     pdir = Path(partial_dir) if partial_dir is not None else None
@@ -99,10 +159,14 @@ def simulate(
                     field="-o",
                     value=str(pdir),
                 )
-            old = json.loads(meta.read_text()) if meta.exists() else {}
-            if old.get("fingerprint") != fp:
+            try:
+                old = json.loads(meta.read_text())
+            except (OSError, ValueError):
+                old = {}
+            if not isinstance(old, dict) or old.get("fingerprint") != fp:
                 raise InputError(
-                    "the interrupted run here was made with another scenario, seed or chunking",
+                    "the interrupted run here was made with another scenario, seed, run count, "
+                    "chunking or precision; pass --overwrite to start again",
                     field="--resume",
                     value=str(pdir),
                 )
@@ -113,13 +177,15 @@ def simulate(
     done = 0
     for ci, (start, stop) in enumerate(bounds):
         f = pdir / f"chunk_{ci:05d}.npz" if pdir is not None else None
+        rec = None
         if f is not None and f.exists():
-            with np.load(f) as z:
-                rec = {k: z[k] for k in z.files}
-        else:
+            rec, why = _load_chunk(f, fp, start, stop)
+            if rec is None and log is not None:
+                log(f"{f}: {why}; computing runs {start}..{stop - 1} again")
+        if rec is None:
             rec = compute_runs(runner, model, seed, start, stop)
             if f is not None:
-                _save_chunk(f, rec)
+                _save_chunk(f, rec, {"fingerprint": fp, "start": start, "stop": stop})
         parts.append(rec)
         done += stop - start
         if on_chunk is not None:

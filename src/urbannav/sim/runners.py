@@ -21,16 +21,13 @@ from urbannav.sim.model import Model
 def structure_key(model: Model) -> tuple:
     """Everything static that the compiled closed loop of ``model`` depends on."""
     s = model.scenario
-    f = s.filter
     return (
         tuple(model.suite),
         tuple(model.schedules),
         model.filt.kind,
         model.mode,
-        int(f.particles) if f.kind == "enkf" else 0,
-        f.enkf_variant,
-        float(f.inflation),
-        f.localization,
+        model.filt.options,  # the estimator's own options (frozen, hashable)
+        bool(s.vehicle.truth_process_noise),
         model.n_steps,
         model.record_every,
         float(model.dt_s),

@@ -130,12 +130,17 @@ def sweep(
     all_tasks = store.tasks_of(st)
     done = store.done_tasks(out)
     todo = [t for t in all_tasks if (t[0], t[1]) not in done]
-    x64 = bool(jax.config.jax_enable_x64)
+    # A task computes in this process's 64-bit mode, or with it on where its point asks for
+    # float64 (``montecarlo.precision``), wherever it runs (this process or a Dask worker).
+    x64_here = bool(jax.config.jax_enable_x64)
     tomls = {}
+    x64 = {}
     from urbannav.config import dump_scenario
+    from urbannav.precision import needs_x64
 
     for pi, p in enumerate(st.points):
         tomls[pi] = dump_scenario(p.scenario)
+        x64[pi] = x64_here or needs_x64(p.scenario)
     n_done = len(all_tasks) - len(todo)
     if progress is not None:
         progress(n_done, len(all_tasks))
@@ -238,7 +243,9 @@ def _run_in_process(st, todo, tomls, x64, finished, errored) -> None:
         pi, a, b = t
         t1 = time.perf_counter()
         try:
-            rec = compute_task(make_payload(tomls[pi], st.points[pi].base_dir, a, b, x64), cache)
+            rec = compute_task(
+                make_payload(tomls[pi], st.points[pi].base_dir, a, b, x64[pi]), cache
+            )
         except Exception:  # noqa: BLE001  # reported per task, the study goes on
             errored(t, traceback.format_exc())
             continue
@@ -252,7 +259,7 @@ def _run_on_dask(client, st, todo, tomls, x64, fp, finished, errored) -> None:
     t_sub = time.perf_counter()
     for t in todo:
         pi, a, b = t
-        payload = make_payload(tomls[pi], st.points[pi].base_dir, a, b, x64)
+        payload = make_payload(tomls[pi], st.points[pi].base_dir, a, b, x64[pi])
         fut = client.submit(
             dask_task, payload, key=task_key(fp, st.points[pi].index, a), pure=False
         )

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -198,9 +199,16 @@ def _resolve(base_dir: Path, p: str) -> Path:
 
 
 def study_from_dict(
-    data: dict[str, Any], *, file: str = "", base_dir: str | Path = ".", runs: int | None = None
+    data: dict[str, Any],
+    *,
+    file: str = "",
+    base_dir: str | Path = ".",
+    runs: int | None = None,
+    sets: Sequence[str] = (),
 ) -> Study:
-    """Validate a parsed study mapping and every point of it. ``runs`` overrides the study's."""
+    """Validate a parsed study mapping and every point of it. ``runs`` overrides the study's;
+    ``sets`` (``path=value``, as ``--set``) are appended to the study's ``set`` (applied to every
+    point before its axis values, so an axis still wins on the fields it varies)."""
     from urbannav.sim.model import check_scenario
 
     try:
@@ -219,6 +227,8 @@ def study_from_dict(
         raise InputError(msg, file=file, field=loc or "study") from None
     if runs is not None:
         spec = spec.model_copy(update={"runs": runs})
+    if sets:
+        spec = spec.model_copy(update={"set": [*spec.set, *sets]})
     bdir = Path(base_dir)
     for expr in spec.set:
         parse_set(expr)  # syntax
@@ -317,8 +327,9 @@ def _check_common(points: list[Point], file: str) -> None:
             )
 
 
-def load_study(path: str | Path, *, runs: int | None = None) -> Study:
-    """Read and validate a study file (every point). Raises :class:`InputError` (exit 2)."""
+def load_study(path: str | Path, *, runs: int | None = None, sets: Sequence[str] = ()) -> Study:
+    """Read and validate a study file (every point). Raises :class:`InputError` (exit 2).
+    ``runs`` and ``sets`` override the study's (see :func:`study_from_dict`)."""
     p = Path(path)
     data = read_toml(p)
-    return study_from_dict(data, file=str(path), base_dir=p.parent, runs=runs)
+    return study_from_dict(data, file=str(path), base_dir=p.parent, runs=runs, sets=sets)

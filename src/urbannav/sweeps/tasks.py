@@ -1,7 +1,8 @@
 """Tasks of a study: one point x one chunk of runs, computed wherever an executor puts them.
 
 A task is a plain dict (picklable, small): the point's resolved scenario as TOML text, the
-folder its relative paths refer to, the run range and whether JAX runs in 64-bit. Run ``i`` of a
+folder its relative paths refer to, the run range and whether JAX runs in 64-bit (the submitting
+process's mode, or on where the point's ``montecarlo.precision`` is float64). Run ``i`` of a
 point uses the key ``fold_in(PRNGKey(seed), i)`` in micro-batches of fixed shape
 (:func:`urbannav.sim.montecarlo.compute_runs`), so a task's arrays are the same in this process
 or on any Dask worker, and whatever the chunking.
@@ -64,17 +65,16 @@ class TaskCache:
 def compute_task(payload: dict, cache: TaskCache | None = None) -> dict[str, np.ndarray]:
     """Runs ``start..stop-1`` of the payload's scenario: ``RUN_FIELDS`` arrays, leading axis
     ``stop - start``."""
-    import jax
-
+    from urbannav.precision import exact_x64
     from urbannav.sim.montecarlo import compute_runs
 
-    if bool(jax.config.jax_enable_x64) != payload["x64"]:
-        jax.config.update("jax_enable_x64", payload["x64"])
     cache = cache if cache is not None else TaskCache()
-    model = cache.model(payload["scenario_toml"], payload["base_dir"], payload["x64"])
-    runner = cache.runner(model, payload["x64"])
-    seed = model.scenario.montecarlo.seed
-    rec = compute_runs(runner, model, seed, payload["start"], payload["stop"])
+    # the payload's 64-bit mode, in this thread only (the process's own setting is left alone)
+    with exact_x64(payload["x64"]):
+        model = cache.model(payload["scenario_toml"], payload["base_dir"], payload["x64"])
+        runner = cache.runner(model, payload["x64"])
+        seed = model.scenario.montecarlo.seed
+        rec = compute_runs(runner, model, seed, payload["start"], payload["stop"])
     return {k: rec[k] for k in RUN_FIELDS}
 
 

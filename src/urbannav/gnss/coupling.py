@@ -1,0 +1,75 @@
+"""Measurement models for the filters (``urbannav.filters.interface.MeasModel``, nonlinear
+``h(x, aux)``): the receiver fix (loose coupling) and between-satellite single-differenced
+pseudoranges (tight coupling), both whitened so that the filter's diagonal ``sigma`` is 1.
+
+Whitening: a measurement ``z = h(x) + v``, ``v ~ N(0, R)`` with ``R = L L^T`` (Cholesky) is
+fused as ``L^-1 z = L^-1 h(x) + L^-1 v`` with ``cov(L^-1 v) = I``; the update is the same as
+with the full ``R`` (the Kalman update is invariant under an invertible transform of z).
+
+Loose: ``z = p_fix (3,)`` [x_N, x_E, h], ``R = P_fix[:3, :3]`` (the receiver's reported
+covariance), ``h(x) = x[[x_N, x_E, h]]``; valid only with >= 4 satellites.
+
+Tight: reference satellite ``r`` (the received one of highest elevation);
+``z_i = rho_i - rho_r = |s_i - p| - |s_r - p| + (eps_i - eps_r)`` for the other received
+satellites (the receiver clock cancels, no clock state), ``R = diag(sigma_i^2) + sigma_r^2 1 1^T``
+on those rows. Static shape ``(ns,)``: rows of satellites not used (and the reference's row)
+have ``z = h = 0`` and unit, uncorrelated noise, so they carry no information. Valid with
+>= 2 received satellites (one difference).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+
+from urbannav.gnss.receiver import Fix
+from urbannav.states import XE, XN, H
+
+POS_IDX = (XN, XE, H)
+
+
+class LooseAux(NamedTuple):
+    L_inv: jnp.ndarray  # (3, 3)
+
+
+class TightAux(NamedTuple):
+    sat_m: jnp.ndarray  # (ns, 3) local satellite positions
+    ref: jnp.ndarray  # () int, reference satellite
+    rows: jnp.ndarray  # (ns,) bool, differences used
+    L_inv: jnp.ndarray  # (ns, ns)
+
+
+def loose_measurement(fix: Fix):
+    """``(z_w (3,), sigma (3,) ones, valid (), aux)`` for :func:`loose_h` from a fix."""
+    R = fix.cov[:3, :3]
+    R = jnp.where(fix.valid, R, jnp.eye(3, dtype=R.dtype))
+    L_inv = jnp.linalg.inv(jnp.linalg.cholesky(R))
+    z = L_inv @ fix.pos_m
+    return z, jnp.ones(3, z.dtype), fix.valid, LooseAux(L_inv)
+
+
+def loose_h(x, aux: LooseAux):
+    """Whitened position measurement ``L^-1 x[[x_N, x_E, h]]`` (3,) of one state ``x (nx,)``."""
+    return aux.L_inv @ x[jnp.asarray(POS_IDX)]
+
+
+def tight_measurement(sat, rho, sigma_m, received, el_rad):
+    """Single differences ``(z_w (ns,), sigma (ns,) ones, valid (), aux)`` for
+    :func:`tight_h` (module doc); ``sat (ns, 3)``, the rest ``(ns,)``."""
+    ns = rho.shape[0]
+    ref = jnp.argmax(jnp.where(received, el_rad, -jnp.inf))
+    rows = received & (jnp.arange(ns) != ref)
+    s2 = jnp.asarray(sigma_m, rho.dtype) ** 2
+    m = rows.astype(rho.dtype)
+    R = jnp.diag(jnp.where(rows, s2, 1.0)) + s2[ref] * jnp.outer(m, m)
+    L_inv = jnp.linalg.inv(jnp.linalg.cholesky(R))
+    z = L_inv @ jnp.where(rows, rho - rho[ref], 0.0)
+    return z, jnp.ones(ns, z.dtype), jnp.sum(rows) >= 1, TightAux(sat, ref, rows, L_inv)
+
+
+def tight_h(x, aux: TightAux):
+    """Whitened predicted single differences (ns,) of one state ``x (nx,)``."""
+    p = x[jnp.asarray(POS_IDX)]
+    r = jnp.linalg.norm(aux.sat_m - p[None, :], axis=-1)
+    return aux.L_inv @ jnp.where(aux.rows, r - r[aux.ref], 0.0)

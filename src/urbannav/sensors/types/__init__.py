@@ -1,0 +1,63 @@
+"""Sensor types: each measurement model is one module here plus its catalogue entry.
+
+A catalogue type (``[types.NAME]`` in ``catalogue.toml``) names its model with ``model = "..."``
+(default ``"table"``); the model's module provides
+
+* ``FIELDS``: the ``[sensors.NAME]`` keys only this model takes (others are refused for it);
+* ``configure(cfg, defaults, rate_hz, prefix) -> Resolved``: set-up (NumPy), the measured
+  components and their true and filter noise tables ``(m, 3, 3)`` by [ALT-1, SL-1], plus the
+  model's own static parameters (``extra``, hashable);
+* ``meas_model(inst) -> MeasModel``: the measurement function, ``z = h(x) + v`` (a linear
+  selection ``idx`` or a nonlinear ``h(x, aux)``; :mod:`urbannav.filters.interface`);
+* ``sigma_valid(inst, env, p, dtype) -> (sigma (m,), valid ())``: the 1-sigma and availability
+  at the true position (``p``: :class:`~urbannav.sensors.models.NoiseParams`);
+* optionally ``resolve(inst, city) -> inst``: bind what needs the city (e.g. beacons on the
+  city's antennas).
+
+Models: ``table`` (Eq. 4 selection, noise by class: Tables 4-6, A1), ``optical_flow``
+(vision, Eqs. 5-6), ``range`` (ranges to fixed beacons, nonlinear).
+"""
+
+from __future__ import annotations
+
+import importlib
+from types import ModuleType
+from typing import Any, NamedTuple
+
+#: model name -> module (one line per measurement model)
+MODELS: dict[str, str] = {
+    "table": "urbannav.sensors.types.table",
+    "optical_flow": "urbannav.sensors.types.vision",
+    "range": "urbannav.sensors.types.range",
+}
+
+
+class Resolved(NamedTuple):
+    """What ``configure`` returns: measured ``states`` (names the components depend on),
+    ``idx`` (their indices in Eq. 1), ``m`` components, true and filter 1-sigma tables as
+    nested tuples ``(m, 3, 3)``, and the model's static ``extra`` parameters."""
+
+    states: tuple[str, ...]
+    idx: tuple[int, ...]
+    sigma_table: tuple
+    filter_sigma_table: tuple
+    extra: Any = None
+
+
+def module(model: str) -> ModuleType:
+    """The module of measurement model ``model`` (KeyError for an unknown one: the catalogue is
+    checked by the tests)."""
+    return importlib.import_module(MODELS[model])
+
+
+def all_fields() -> tuple[str, ...]:
+    """Every model-specific ``[sensors.NAME]`` key."""
+    out: list[str] = []
+    for name in MODELS:
+        out.extend(f for f in module(name).FIELDS if f not in out)
+    return tuple(out)
+
+
+def nested(arrs) -> tuple:
+    """A list of ``(3, 3)`` arrays as nested tuples of floats (hashable, static)."""
+    return tuple(tuple(tuple(float(x) for x in row) for row in a) for a in arrs)

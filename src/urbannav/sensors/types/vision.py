@@ -1,0 +1,141 @@
+"""Vision optical flow (Sec. III.D, Eqs. 5-6): one camera per mount measures ``V_T``.
+
+``z = V_T + v`` (a selection, like Eq. 4) with the sigma of Eqs. 5-6,
+
+    W = L d / f,   d = HR * pixel_pitch                                   (Eq. 5)
+    sigma_OF = sigma_px * FR * W / HR = sigma_px * FR * L * pixel_pitch / f   (Eq. 6)
+
+``L`` the distance to the wall on the camera's own side (``mount``). No measurement without a
+wall in range, outside the class availability, or (``in_intersection = "drop"``) in an
+intersection. The flow measures motion relative to the walls, i.e. ground-relative.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import jax.numpy as jnp
+import numpy as np
+
+from urbannav.errors import InputError
+from urbannav.filters.interface import MeasModel
+from urbannav.sensors import catalogue
+from urbannav.sensors.types import Resolved, nested
+from urbannav.sensors.types.table import class_index
+
+FIELDS: tuple[str, ...] = (
+    "mount",
+    "max_range_m",
+    "in_intersection",
+    "pixel_sigma",
+    "focal_length_mm",
+    "pixel_pitch_um",
+    "resolution_px",
+    "frame_rate_hz",
+)
+
+
+@dataclass(frozen=True)
+class VisionParams:
+    """Static optical-flow parameters of one camera (Eqs. 5-6)."""
+
+    mount: str
+    max_range_m: float
+    drop_in_intersection: bool
+    pixel_sigma: float
+    filter_pixel_sigma: float
+    focal_length_mm: float
+    pixel_pitch_um: float
+    resolution_px: int
+    frame_rate_hz: float
+
+    @property
+    def flow_scale(self) -> float:
+        """FR * pixel_pitch / f (1/s): sigma_OF = pixel_sigma * flow_scale * L (Eqs. 5-6)."""
+        return self.frame_rate_hz * self.pixel_pitch_um * 1e-6 / (self.focal_length_mm * 1e-3)
+
+
+def _positive(value: Any, field_: str, *, allow_inf: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InputError("must be a number", field=field_, value=value) from None
+    if math.isnan(v) or v <= 0 or (math.isinf(v) and not allow_inf):
+        raise InputError("must be a positive number", field=field_, value=value)
+    return v
+
+
+def vision_params(cfg, rate_hz: float, prefix: str) -> VisionParams:
+    cam = catalogue.camera()
+    if cfg.mount not in ("left", "right"):
+        raise InputError(
+            'a vision sensor needs mount = "left" or "right"',
+            field=f"{prefix}.mount",
+            value=cfg.mount,
+        )
+    policy = cam.in_intersection if cfg.in_intersection is None else cfg.in_intersection
+    if policy not in ("keep", "drop"):
+        raise InputError(
+            'must be "keep" or "drop"', field=f"{prefix}.in_intersection", value=policy
+        )
+
+    def pick(name: str, default: float, *, allow_inf: bool = False) -> float:
+        v = getattr(cfg, name)
+        return _positive(default if v is None else v, f"{prefix}.{name}", allow_inf=allow_inf)
+
+    px = pick("pixel_sigma", cam.pixel_sigma)
+    if "pixel_sigma" in cfg.noise:
+        px = _positive(cfg.noise["pixel_sigma"], f"{prefix}.noise.pixel_sigma")
+    fpx = px
+    if "pixel_sigma" in cfg.filter_noise:
+        fpx = _positive(cfg.filter_noise["pixel_sigma"], f"{prefix}.filter_noise.pixel_sigma")
+    res = pick("resolution_px", cam.resolution_px)
+    if res != int(res):
+        raise InputError("must be a whole number", field=f"{prefix}.resolution_px", value=res)
+    return VisionParams(
+        mount=cfg.mount,
+        max_range_m=pick("max_range_m", cam.max_range_m, allow_inf=True),
+        drop_in_intersection=policy == "drop",
+        pixel_sigma=px,
+        filter_pixel_sigma=fpx,
+        focal_length_mm=pick("focal_length_mm", cam.focal_length_mm),
+        pixel_pitch_um=pick("pixel_pitch_um", cam.pixel_pitch_um),
+        resolution_px=int(res),
+        frame_rate_hz=pick("frame_rate_hz", rate_hz),
+    )
+
+
+def configure(cfg, d, rate_hz: float, prefix: str) -> Resolved:
+    """Camera parameters; the class table is ones (the sigma follows Eqs. 5-6 at run time)."""
+    for which in ("noise", "filter_noise"):
+        for key, value in getattr(cfg, which).items():
+            if key != "pixel_sigma":
+                raise InputError(
+                    "not a noise of this sensor (a camera's noise is pixel_sigma, Eq. 6)",
+                    field=f"{prefix}.{which}.{key}",
+                    value=value,
+                )
+    ones = nested([np.ones((3, 3))])
+    return Resolved(d.states, d.idx, ones, ones, vision_params(cfg, float(rate_hz), prefix))
+
+
+def meas_model(inst) -> MeasModel:
+    """``z = V_T``: a selection."""
+    return MeasModel(idx=tuple(inst.idx))
+
+
+def sigma_valid(inst, env, p, dtype):
+    """Eq. 6 at the wall distance on the camera's side; valid with a wall in range."""
+    v = inst.extra
+    a, s = class_index(env)
+    available = p.available[a, s]
+    L = jnp.asarray(env.wall_left_m if v.mount == "left" else env.wall_right_m, dtype)
+    wall = jnp.isfinite(L) & (L > 0) & (L <= p.max_range_m)
+    valid = available & wall
+    if v.drop_in_intersection:
+        valid = valid & jnp.logical_not(jnp.asarray(env.in_intersection, bool))
+    L_safe = jnp.where(valid, L, jnp.ones_like(L))
+    sigma = jnp.reshape(p.pixel_sigma * p.flow_scale * L_safe, (1,))
+    return sigma, valid
