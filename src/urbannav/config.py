@@ -30,6 +30,7 @@ from pydantic import (
 from urbannav.errors import InputError
 from urbannav.filters import registry as _estimators
 from urbannav.sensors import catalogue as _catalogue
+from urbannav.sensors import types as _sensor_types
 from urbannav.states import STATE_NAMES
 
 #: Relative tolerance for "a whole number of steps" (duration, sensor periods and delays).
@@ -190,9 +191,11 @@ class GuidanceSection(_Strict):
 NoiseValue = float | str | list[list[float]]
 
 
-class SensorSection(_Strict):
+class _SensorCommon(_Strict):
     """``[sensors.NAME]``: one sensor instance (Tables 1, 4-6). Omitted values come from the
-    sensor catalogue (``urbannav sensors list``).
+    sensor catalogue (``urbannav sensors list``). Besides these common keys, each measurement
+    model declares its own (``urbannav.sensors.types.<model>.SCHEMA``: the camera of the vision
+    sensor, the beacons of the range sensor); they are keys of this table too.
 
     ``noise`` / ``filter_noise`` keys: a measured state (``x_N``, ``V_T``; SI units), ``STATE_deg``
     (degrees), ``horizontal`` / ``vertical`` (GPS/LTE), ``pixel_sigma`` (vision); values: a
@@ -213,35 +216,16 @@ class SensorSection(_Strict):
         None, description="classes with a fix: all | none | alt1 | alt12 | 3x3 table"
     )
     round_to_steps: bool = False
-    mount: Literal["left", "right"] | None = None
-    max_range_m: float | None = Field(None, gt=0)
-    in_intersection: Literal["drop", "keep"] | None = None
-    pixel_sigma: float | None = Field(None, gt=0, description="vision: px/frame (Table 4)")
-    focal_length_mm: float | None = Field(None, gt=0)
-    pixel_pitch_um: float | None = Field(None, gt=0)
-    resolution_px: int | None = Field(None, gt=0)
-    frame_rate_hz: float | None = Field(None, gt=0, description="FR of Eq. 6")
-    beacons: list[list[float]] | str | None = Field(
-        None, description='range: beacon positions [[x_N, x_E, h], ...] in m, or "city"'
-    )
 
-    @field_validator("beacons", mode="before")
-    @classmethod
-    def _beacons(cls, v: Any) -> Any:
-        if v is None or isinstance(v, str):
-            if isinstance(v, str) and v != "city":
-                raise ValueError('must be a list of [x_N, x_E, h] (m) or "city"')
-            return v
-        ok = isinstance(v, list) and len(v) > 0
-        ok = ok and all(isinstance(r, list) and len(r) == 3 for r in v)
-        ok = ok and all(
-            isinstance(c, int | float) and not isinstance(c, bool) for r in v for c in r
-        )
-        if not ok:
-            raise ValueError("must be a non-empty list of [x_N, x_E, h] (m)")
-        if not all(math.isfinite(c) for r in v for c in r):
-            raise ValueError("beacon positions must be finite")
-        return v
+    @model_validator(mode="after")
+    def _model_rules(self) -> _SensorCommon:
+        """The measurement model's own rules on its keys (``types.<model>.check``)."""
+        mod = _sensor_types.module(_catalogue.defaults(self.type).model)
+        problem = mod.check(self) if hasattr(mod, "check") else None
+        if problem is not None:
+            key, message = problem
+            raise _SubFieldError(key, message, getattr(self, key, None))
+        return self
 
     @field_validator("type")
     @classmethod
@@ -275,6 +259,14 @@ class SensorSection(_Strict):
         if isinstance(v, list) and (len(v) != 3 or any(len(r) != 3 for r in v)):
             raise ValueError("table must be 3x3 by [ALT][SL]")
         return v
+
+
+SensorSection = create_model(
+    "SensorSection",
+    __base__=_SensorCommon,
+    __doc__=_SensorCommon.__doc__,
+    **_sensor_types.schema_fields(),
+)
 
 
 # --------------------------------------------------------------------------- filter
@@ -405,15 +397,21 @@ class Scenario(_Strict):
                         " set round_to_steps = true to round",
                         val,
                     )
-            if s.type == "vision" and s.mount is None:
-                raise _CrossFieldError(
-                    f"sensors.{name}.mount", "a vision sensor needs a mount", None
-                )
         return self
 
     @property
     def n_steps(self) -> int:
         return self.montecarlo.n_steps
+
+
+class _SubFieldError(ValueError):
+    """A rule broken by one key of the table being validated (its path is the table's + key)."""
+
+    def __init__(self, key: str, message: str, value: Any):
+        super().__init__(message)
+        self.key = key
+        self.message = message
+        self.value = value
 
 
 class _CrossFieldError(ValueError):
@@ -432,6 +430,8 @@ def _format_validation_error(err: ValidationError, file: str) -> InputError:
     inner = ctx.get("error")
     if isinstance(inner, _CrossFieldError):
         return InputError(inner.message, field=inner.field, file=file, value=inner.value)
+    if isinstance(inner, _SubFieldError):
+        return InputError(inner.message, field=f"{loc}.{inner.key}", file=file, value=inner.value)
     msg = first.get("msg", "invalid")
     msg = msg.removeprefix("Value error, ")
     if first.get("type") == "extra_forbidden":

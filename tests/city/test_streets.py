@@ -161,9 +161,13 @@ def run_cli(capsys, *argv):
 
 
 def test_cli_run_exits_2_and_writes_nothing(tmp_path, capsys):
-    text = open(EXAMPLE).read().replace(
-        'route = { from = [5.0, 0.0], via = [[670.0, 80.0]], to = [670.0, 165.0] }',
-        'route = { from = [5.0, 0.0], via = [[500.0, 80.0]], to = [800.0, 160.0] }',
+    text = (
+        open(EXAMPLE)
+        .read()
+        .replace(
+            "route = { from = [5.0, 0.0], via = [[670.0, 80.0]], to = [670.0, 165.0] }",
+            "route = { from = [5.0, 0.0], via = [[500.0, 80.0]], to = [800.0, 160.0] }",
+        )
     )
     bad = tmp_path / "bad.toml"
     bad.write_text(text)

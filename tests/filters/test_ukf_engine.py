@@ -21,17 +21,38 @@ TEST1 = ROOT / "scenarios" / "paper" / "test1.toml"
 TEST3 = ROOT / "scenarios" / "paper" / "test3.toml"
 
 
+def test_ukf_is_consistent_when_its_model_matches_the_truth(runners):
+    """Test 1 with the truth driven by the filter's own process noise (``truth_process_noise``,
+    Q = 1e-6 I per step; the paper's 1e-4 I as truth noise makes some runs lose control), 50 runs
+    x 2000 steps = 1e5 closed-loop steps of the UKF in float32: the covariance stays positive
+    definite (every NEES finite and positive, every sigma finite) and the run-averaged NEES lies
+    in its two-sided 95 % band (chi2(50 * 12) / 50) for at least 90 % of the recorded flight
+    (measured: 92 %, mean NEES 11.6; the EKF on the same runs: 92 %, 11.6)."""
+    s = load_scenario(
+        TEST1,
+        ["filter.kind=ukf", "filter.process_noise=1e-6", "vehicle.truth_process_noise=true"],
+    )
+    m = build_model(s)
+    rec = runners.get(m)(m.arrays, run_keys(s.montecarlo.seed, 0, 50))
+    nees = np.asarray(rec.nees, float)
+    assert np.all(np.isfinite(nees)) and np.all(nees > 0)
+    assert np.all(np.isfinite(np.asarray(rec.std)))
+    band = metrics.nees_band(50)
+    frac = metrics.fraction_in_band(nees.mean(axis=0)[1:], band)
+    assert frac >= 0.9, (frac, band)
+
+
 def test_ukf_in_test1_over_50_runs_is_positive_definite_and_as_consistent_as_the_ekf(runners):
-    """50 runs x 2000 steps = 1e5 closed-loop steps of the UKF (float32, the engine default).
+    """The paper's test 1 (Q = 1e-4 I in the filter, a deterministic truth), 50 runs in float32.
 
     * The covariance stays positive definite: every NEES finite and positive, every sigma finite.
     * Its NEES matches the EKF's on the same runs (paired: the same truth noise and the same
       initial draws). The tolerance is 4 standard errors of the mean paired difference of the
       per-run time-averaged NEES, plus 5 % of the EKF's value as a model margin (the UKF is not
-      the EKF's linearisation). The band itself is not asserted: with the paper's tuning the EKF
-      is conservative in test 1 (time-averaged NEES about 7.7 against 12; per state 0.5-0.8 of
-      its variance), and so is the UKF (7.8); the fraction of the flight inside the 95 % band is
-      reported in the issue's closing note.
+      the EKF's linearisation). The band is not asserted here: with the paper's Q and a truth
+      without process noise both filters are conservative (time-averaged NEES 7.7 and 7.8
+      against 12: Q adds 0.33 deg^2 per step to every angle), see the test above for the
+      consistent case.
     """
     recs = {}
     for kind in ("ukf", "ekf"):

@@ -34,7 +34,10 @@ AHRS_TABLE4_DEG = {"phi": 2.71, "theta": 1.65, "psi": 8.27, "p": 0.6, "q": 0.6, 
 QUIET_TEST1 = [
     "output.record_every_steps=1",
     *[f"sensors.gps.noise.{k}={TINY}" for k in ("horizontal", "vertical", "V_T")],
-    *[f"sensors.gps.filter_noise.{k}={GPS_FILTER_SIGMA}" for k in ("horizontal", "vertical", "V_T")],
+    *[
+        f"sensors.gps.filter_noise.{k}={GPS_FILTER_SIGMA}"
+        for k in ("horizontal", "vertical", "V_T")
+    ],
     *[f"sensors.ahrs.noise.{k}={TINY}" for k in ("phi", "theta", "psi", "p", "q", "r")],
     *[f"sensors.ahrs.filter_noise.{k}_deg={v}" for k, v in AHRS_TABLE4_DEG.items()],
     *[f"sensors.ads.noise.{k}={TINY}" for k in ("h", "V_T", "alpha", "beta")],

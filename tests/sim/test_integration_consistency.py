@@ -34,7 +34,12 @@ PAPER_EKF_DELAY = {"test1": (0.66, 1.24), "test4": (1.01, 2.06)}
 MARGIN = (0.86, 1.07)
 
 
-@pytest.fixture(scope="module", params=["test1", "test4"])
+#: test 4 repeats test 1's checks (same functions) with LTE, IMU and vision instead of GPS, for
+#: two more compiled programs (about 70 s here): kept out of the default run
+TESTS = ["test1", pytest.param("test4", marks=pytest.mark.slow)]
+
+
+@pytest.fixture(scope="module", params=TESTS)
 def matched(request):
     s = paper(
         request.param,
@@ -46,7 +51,7 @@ def matched(request):
     return request.param, run_study(s)
 
 
-@pytest.fixture(scope="module", params=["test1", "test4"])
+@pytest.fixture(scope="module", params=TESTS)
 def shipped(request, runners):
     name = request.param
     return name, study(runners, paper(name, f"montecarlo.runs={PAPER_RUNS[name]}"))

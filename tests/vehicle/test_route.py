@@ -41,7 +41,9 @@ def test_geometry_fillets_and_radius(ac, flown):
     assert R_min == pytest.approx(900.0 / (9.81 * math.tan(math.radians(30.0))), rel=1e-3)
     for f in fil:
         assert f.radius_m >= R_min  # never tighter than the bank limit
-        assert abs(math.degrees(f.theta(f.length_m))) == pytest.approx(abs(math.degrees(f.delta_rad)))
+        assert abs(math.degrees(f.theta(f.length_m))) == pytest.approx(
+            abs(math.degrees(f.delta_rad))
+        )
     # the path is continuous (position and course) and ends on the last leg's line
     s = np.linspace(0.0, r.length_m, 20001)
     pos, chi, kap = r.path.evaluate(s)
@@ -66,11 +68,15 @@ def test_commands_are_consistent(flown):
     gam = c[:-1, 7] - c[:-1, 4]
     assert np.max(np.abs(v - 30.0 * np.cos(gam))) < 0.02
     psi_dot = np.diff(c[:, 8]) / DT
-    model = (c[:-1, 10] * np.sin(c[:-1, PHI]) + c[:-1, 11] * np.cos(c[:-1, PHI])) / np.cos(c[:-1, 7])
+    model = (c[:-1, 10] * np.sin(c[:-1, PHI]) + c[:-1, 11] * np.cos(c[:-1, PHI])) / np.cos(
+        c[:-1, 7]
+    )
     assert np.max(np.abs(psi_dot - model)) < 0.02  # rad/s; measured 0.011 at a ramp start
     # planned bank within the limit, and reaching it in the tightest turn
     assert np.degrees(np.max(np.abs(c[:, PHI]))) <= BANK
-    assert np.degrees(np.max(np.abs(c[:, PHI]))) == pytest.approx(BANK - rt.BANK_MARGIN_DEG, abs=0.05)
+    assert np.degrees(np.max(np.abs(c[:, PHI]))) == pytest.approx(
+        BANK - rt.BANK_MARGIN_DEG, abs=0.05
+    )
     # the gain acts on the cross-track error: K_N / K_E = -tan(chi) on the eastbound leg
     k = np.argmin(np.abs(c[:, XN] - 400.0) + np.abs(c[:, XE] - 200.0))
     assert abs(plan.K[k, 0, XN]) > 1e-3 and abs(plan.K[k, 0, XE]) < 1e-6

@@ -196,8 +196,9 @@ def _fit_corners(
 def _segment_names(W: np.ndarray, labels: Sequence[str]) -> list[str]:
     return [
         f"segment {k} ({labels[k]} x_N {W[k, 0]:.0f}, x_E {W[k, 1]:.0f} -> {labels[k + 1]} "
-        f"x_N {W[k + 1, 0]:.0f}, x_E {W[k + 1, 1]:.0f})".replace("( x_N", "(x_N")
-        .replace("->  x_N", "-> x_N")
+        f"x_N {W[k + 1, 0]:.0f}, x_E {W[k + 1, 1]:.0f})".replace("( x_N", "(x_N").replace(
+            "->  x_N", "-> x_N"
+        )
         for k in range(len(W) - 1)
     ]
 
@@ -297,7 +298,9 @@ def route_in_city(
                 value=alts,
             )
     poly, marks = st.shortest_polyline(net, pts, fields)
-    poly, marks = st.simplify(poly, marks, st.SIMPLIFY_M if net.source == 'streets' else st.SIMPLIFY_OSM_M)
+    poly, marks = st.simplify(
+        poly, marks, st.SIMPLIFY_M if net.source == "streets" else st.SIMPLIFY_OSM_M
+    )
     # s of each from/via/to along the centre-line polyline, then drop the points where the
     # polyline runs straight on (a via in mid-street): they are not corners
     cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poly, axis=0).T))])

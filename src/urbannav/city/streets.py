@@ -278,7 +278,7 @@ def shortest_polyline(
     import networkx as nx
 
     g = net.graph()
-    for u, v, data in g.edges(data=True):
+    for _u, _v, data in g.edges(data=True):
         data["line"] = net.edges[data["edge"]][2]
     ids = [_snap(net, p, nm, g) for p, nm in zip(points, names, strict=True)]
     verts: list[np.ndarray] = [net.nodes[ids[0]][None]]

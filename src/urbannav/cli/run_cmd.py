@@ -47,7 +47,8 @@ def register(app: typer.Typer) -> None:
         from urbannav.sim.api import partial_dir_for
 
         check_writable(out, overwrite=overwrite)
-        if partial_dir_for(out).exists() and not (resume or overwrite):
+        pdir = partial_dir_for(out)
+        if pdir.exists() and not (resume or overwrite):
             from urbannav.errors import InputError
 
             raise InputError(
@@ -55,6 +56,19 @@ def register(app: typer.Typer) -> None:
                 field="-o",
                 value=str(out),
             )
+        if pdir.exists() and resume and not overwrite:  # refuse before anything is drawn
+            from urbannav.precision import scenario_dtype
+            from urbannav.sim.montecarlo import check_partial, fingerprint
+
+            mc = s.montecarlo
+            fp = fingerprint(
+                s,
+                runs=mc.runs,
+                chunk_runs=min(mc.chunk_runs, mc.runs),
+                seed=mc.seed,
+                dtype=scenario_dtype(s),
+            )
+            check_partial(pdir, fp)
         console = Console(stderr=True)
         with Progress(
             TextColumn("[bold]{task.description}"),

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import jax.numpy as jnp
@@ -44,31 +44,53 @@ AVAILABILITY_PRESETS: dict[str, tuple[tuple[bool, ...], ...]] = {
 }
 
 
-@dataclass(frozen=True)
 class SensorConfig:
-    """One sensor of a scenario. ``None`` means the catalogue default."""
+    """One sensor of a scenario. ``None`` means the catalogue default.
 
-    name: str
-    type: str
-    rate_hz: float | None = None
-    delay_s: float | None = None
-    phase_s: float = 0.0
-    enabled: bool = True
-    noise: Mapping[str, Any] = field(default_factory=dict)
-    filter_noise: Mapping[str, Any] = field(default_factory=dict)
-    availability: Any = None
-    round_to_steps: bool = False
-    # vision only (Eqs. 5-6)
-    mount: str | None = None  #: "left" | "right"
-    max_range_m: float | None = None
-    in_intersection: str | None = None  #: "keep" | "drop"
-    pixel_sigma: float | None = None  #: px/frame
-    focal_length_mm: float | None = None
-    pixel_pitch_um: float | None = None
-    resolution_px: int | None = None
-    frame_rate_hz: float | None = None  #: FR of Eq. 6; defaults to the instance's rate_hz
-    # range only
-    beacons: Any = None  #: [[x_N, x_E, h], ...] in m, or "city"
+    Common settings are attributes; a measurement model's own settings (``types.<model>.SCHEMA``,
+    e.g. the camera's ``mount``, the range sensor's ``beacons``) are keyword arguments, kept in
+    ``options`` and readable as attributes too (``None`` when not given)."""
+
+    def __init__(
+        self,
+        name: str,
+        type: str,
+        rate_hz: float | None = None,
+        delay_s: float | None = None,
+        phase_s: float = 0.0,
+        enabled: bool = True,
+        noise: Mapping[str, Any] | None = None,
+        filter_noise: Mapping[str, Any] | None = None,
+        availability: Any = None,
+        round_to_steps: bool = False,
+        **options: Any,
+    ) -> None:
+        known = types.all_fields()
+        for key in options:
+            if key not in known:
+                raise InputError("unknown sensor setting", field=f"sensors.{name}.{key}")
+        self.name = name
+        self.type = type
+        self.rate_hz = rate_hz
+        self.delay_s = delay_s
+        self.phase_s = phase_s
+        self.enabled = enabled
+        self.noise = dict(noise or {})
+        self.filter_noise = dict(filter_noise or {})
+        self.availability = availability
+        self.round_to_steps = round_to_steps
+        self.options = {k: v for k, v in options.items() if v is not None}
+
+    def __getattr__(self, key: str) -> Any:
+        if key != "options" and key in types.all_fields():
+            return self.__dict__.get("options", {}).get(key)
+        raise AttributeError(key)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, SensorConfig) and self.__dict__ == other.__dict__
+
+    def __repr__(self) -> str:
+        return f"SensorConfig({self.__dict__!r})"
 
 
 @dataclass(frozen=True)

@@ -53,12 +53,37 @@ def chunk_bounds(runs: int, chunk_runs: int) -> list[tuple[int, int]]:
     return [(s, min(s + chunk_runs, runs)) for s in range(0, runs, chunk_runs)]
 
 
-def _fingerprint(model: Model, runs: int, chunk_runs: int, seed: int) -> str:
+def fingerprint(scenario: Any, *, runs: int, chunk_runs: int, seed: int, dtype: Any) -> str:
+    """What an interrupted run's partial folder must match to be resumed: the resolved
+    scenario, runs, chunking, seed, dtype and micro-batch."""
     from urbannav.config import dump_scenario
 
-    text = dump_scenario(model.scenario) + f"\n#runs={runs} chunk={chunk_runs} seed={seed}"
-    text += f" dtype={np.dtype(model.dtype).name} micro={MICRO_BATCH}"
+    text = dump_scenario(scenario) + f"\n#runs={runs} chunk={chunk_runs} seed={seed}"
+    text += f" dtype={np.dtype(dtype).name} micro={MICRO_BATCH}"
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _fingerprint(model: Model, runs: int, chunk_runs: int, seed: int) -> str:
+    return fingerprint(
+        model.scenario, runs=runs, chunk_runs=chunk_runs, seed=seed, dtype=model.dtype
+    )
+
+
+def check_partial(partial_dir: str | Path, fp: str) -> None:
+    """Refuse (exit 2) to resume the partial folder unless it was made with fingerprint ``fp``
+    (an unreadable record counts as another run's)."""
+    pdir = Path(partial_dir)
+    try:
+        old = json.loads((pdir / "partial.json").read_text())
+    except (OSError, ValueError):
+        old = {}
+    if not isinstance(old, dict) or old.get("fingerprint") != fp:
+        raise InputError(
+            "the interrupted run here was made with another scenario, seed, run count, "
+            "chunking or precision; pass --overwrite to start again",
+            field="--resume",
+            value=str(pdir),
+        )
 
 
 _META = "_meta"
@@ -100,7 +125,9 @@ def _load_chunk(
     if meta.get("fingerprint") != fingerprint:
         return None, "made by another study"
     if (meta.get("start"), meta.get("stop")) != (start, stop):
-        return None, f"holds runs {meta.get('start')}..{meta.get('stop')}, not {start}..{stop}"
+        a, b = meta.get("start"), meta.get("stop")
+        held = f"{a}..{b - 1}" if isinstance(a, int) and isinstance(b, int) else "other runs"
+        return None, f"holds runs {held}, not {start}..{stop - 1}"
     if meta.get("sha256") != _digest(rec):
         return None, "its arrays do not match their digest"
     if not rec or any(v.shape[:1] != (stop - start,) for v in rec.values()):
@@ -159,17 +186,7 @@ def simulate(
                     field="-o",
                     value=str(pdir),
                 )
-            try:
-                old = json.loads(meta.read_text())
-            except (OSError, ValueError):
-                old = {}
-            if not isinstance(old, dict) or old.get("fingerprint") != fp:
-                raise InputError(
-                    "the interrupted run here was made with another scenario, seed, run count, "
-                    "chunking or precision; pass --overwrite to start again",
-                    field="--resume",
-                    value=str(pdir),
-                )
+            check_partial(pdir, fp)
         else:
             pdir.mkdir(parents=True)
             meta.write_text(json.dumps({"fingerprint": fp, "runs": runs, "chunk_runs": chunk_runs}))

@@ -177,9 +177,7 @@ def ramp_length_m(kappa: float, airspeed_mps: float, g: float, roll_rate_max_rps
     ``1.5 phi / T``, its roll acceleration at ``6 phi / T^2`` (ramp ends; the aileron's
     authority, ``ROLL_ACCEL_MAX_RPS2``)."""
     phi = math.atan(airspeed_mps**2 * kappa / g)
-    T = max(
-        1.5 * phi / roll_rate_max_rps, math.sqrt(6.0 * phi / ROLL_ACCEL_MAX_RPS2), MIN_RAMP_S
-    )
+    T = max(1.5 * phi / roll_rate_max_rps, math.sqrt(6.0 * phi / ROLL_ACCEL_MAX_RPS2), MIN_RAMP_S)
     return airspeed_mps * T
 
 
@@ -359,9 +357,7 @@ def build_horizontal(
             pieces.append(_Piece("fillet", s, f.length_m, p0, float(chi[i]), f, i + 1))
             corner_s[i + 1] = s + 0.5 * f.length_m
             s += f.length_m
-            start = w[i + 1] + f.tangent_m * np.array(
-                [math.cos(chi[i + 1]), math.sin(chi[i + 1])]
-            )
+            start = w[i + 1] + f.tangent_m * np.array([math.cos(chi[i + 1]), math.sin(chi[i + 1])])
         else:
             corner_s[i + 1] = s
             start = w[i + 1].copy()
@@ -712,7 +708,9 @@ def make_route(
     g = float(params.g_mps2)
     bank = math.radians(bank_max_deg)
     if not (0.0 < bank < math.radians(80.0)):
-        raise InputError("must be in (0, 80) deg", field="guidance.bank_max_deg", value=bank_max_deg)
+        raise InputError(
+            "must be in (0, 80) deg", field="guidance.bank_max_deg", value=bank_max_deg
+        )
     bank_plan = bank - math.radians(BANK_MARGIN_DEG)
     if exact_bank:
         kmax = kappa_at_bank(params, V, bank_plan)
@@ -729,7 +727,9 @@ def make_route(
     if alt.shape != (len(w) - 1,) or not np.all(np.isfinite(alt)):
         raise InputError("needs one finite altitude per leg", field=field, value=alt.tolist())
     if alt_changes is None:
-        alt_changes = [(float(path.corner_s[i]), float(alt[i]), names[i]) for i in range(1, len(alt))]
+        alt_changes = [
+            (float(path.corner_s[i]), float(alt[i]), names[i]) for i in range(1, len(alt))
+        ]
     prof = build_altitude(path, float(alt[0]), alt_changes, math.radians(climb_max_deg))
     return Route(path, prof, V, bank, kmax, names)
 
@@ -829,7 +829,10 @@ def solve_route(
                         )
                     ]
                 )  # fmt: skip
-        nodes = [NodeSet(sg, yg) for sg, yg in zip(np.split(s_all, cuts), np.split(ys, cuts), strict=True)]
+        nodes = [
+            NodeSet(sg, yg)
+            for sg, yg in zip(np.split(s_all, cuts), np.split(ys, cuts), strict=True)
+        ]
     # gains
     Kk = _gains(params, V, hk, np.stack([steady[k] for k in keys]), rho_bar)
     for i, key in enumerate(keys):

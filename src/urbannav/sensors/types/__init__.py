@@ -3,7 +3,8 @@
 A catalogue type (``[types.NAME]`` in ``catalogue.toml``) names its model with ``model = "..."``
 (default ``"table"``); the model's module provides
 
-* ``FIELDS``: the ``[sensors.NAME]`` keys only this model takes (others are refused for it);
+* ``SCHEMA``: the ``[sensors.NAME]`` keys only this model takes, ``name -> (type, pydantic
+  Field)`` (the scenario schema collects them; other models refuse them); ``FIELDS`` their names;
 * ``configure(cfg, defaults, rate_hz, prefix) -> Resolved``: set-up (NumPy), the measured
   components and their true and filter noise tables ``(m, 3, 3)`` by [ALT-1, SL-1], plus the
   model's own static parameters (``extra``, hashable);
@@ -48,6 +49,17 @@ def module(model: str) -> ModuleType:
     """The module of measurement model ``model`` (KeyError for an unknown one: the catalogue is
     checked by the tests)."""
     return importlib.import_module(MODELS[model])
+
+
+def schema_fields() -> dict[str, tuple[Any, Any]]:
+    """Every model's scenario keys, ``name -> (annotation, FieldInfo)`` (names are unique)."""
+    out: dict[str, tuple[Any, Any]] = {}
+    for name in MODELS:
+        for key, spec in module(name).SCHEMA.items():
+            if key in out:
+                raise RuntimeError(f"sensor setting {key!r} of model {name} is declared twice")
+            out[key] = spec
+    return out
 
 
 def all_fields() -> tuple[str, ...]:

@@ -18,10 +18,11 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
 
 import jax.numpy as jnp
 import numpy as np
+from pydantic import BeforeValidator, Field
 
 from urbannav.errors import InputError
 from urbannav.filters.interface import MeasModel
@@ -29,7 +30,31 @@ from urbannav.sensors.types import Resolved, nested
 from urbannav.sensors.types.table import class_index
 from urbannav.states import STATE_INDEX
 
-FIELDS: tuple[str, ...] = ("beacons",)
+
+def _schema_beacons(v: Any) -> Any:
+    """Scenario-level check of ``beacons`` (shape, numbers, finite)."""
+    if v is None or isinstance(v, str):
+        if isinstance(v, str) and v != "city":
+            raise ValueError('must be a list of [x_N, x_E, h] (m) or "city"')
+        return v
+    ok = isinstance(v, list) and len(v) > 0
+    ok = ok and all(isinstance(r, list) and len(r) == 3 for r in v)
+    ok = ok and all(isinstance(c, int | float) and not isinstance(c, bool) for r in v for c in r)
+    if not ok:
+        raise ValueError("must be a non-empty list of [x_N, x_E, h] (m)")
+    if not all(math.isfinite(c) for r in v for c in r):
+        raise ValueError("beacon positions must be finite")
+    return v
+
+
+#: the range sensor's scenario keys
+SCHEMA: dict[str, tuple[Any, Any]] = {
+    "beacons": (
+        Annotated[Any, BeforeValidator(_schema_beacons)],
+        Field(None, description='range: beacon positions [[x_N, x_E, h], ...] in m, or "city"'),
+    ),
+}
+FIELDS: tuple[str, ...] = tuple(SCHEMA)
 STATES = ("x_N", "x_E", "h")
 
 

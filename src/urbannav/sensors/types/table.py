@@ -26,6 +26,7 @@ from urbannav.sensors import catalogue
 from urbannav.sensors.types import Resolved, nested
 
 ANGLE_UNITS = ("rad", "rad/s")
+SCHEMA: dict[str, tuple[Any, Any]] = {}
 FIELDS: tuple[str, ...] = ()
 
 

@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import jax.numpy as jnp
 import numpy as np
+from pydantic import Field
 
 from urbannav.errors import InputError
 from urbannav.filters.interface import MeasModel
@@ -25,16 +26,28 @@ from urbannav.sensors import catalogue
 from urbannav.sensors.types import Resolved, nested
 from urbannav.sensors.types.table import class_index
 
-FIELDS: tuple[str, ...] = (
-    "mount",
-    "max_range_m",
-    "in_intersection",
-    "pixel_sigma",
-    "focal_length_mm",
-    "pixel_pitch_um",
-    "resolution_px",
-    "frame_rate_hz",
-)
+#: the camera's scenario keys (Eqs. 5-6; catalogue defaults when omitted)
+SCHEMA: dict[str, tuple[Any, Any]] = {
+    "mount": (Literal["left", "right"] | None, Field(None, description="vision: wing mount")),
+    "max_range_m": (float | None, Field(None, gt=0, description="vision: no flow beyond")),
+    "in_intersection": (
+        Literal["drop", "keep"] | None,
+        Field(None, description="vision: drop or keep the flow in intersections"),
+    ),
+    "pixel_sigma": (float | None, Field(None, gt=0, description="vision: px/frame (Table 4)")),
+    "focal_length_mm": (float | None, Field(None, gt=0)),
+    "pixel_pitch_um": (float | None, Field(None, gt=0)),
+    "resolution_px": (int | None, Field(None, gt=0)),
+    "frame_rate_hz": (float | None, Field(None, gt=0, description="FR of Eq. 6")),
+}
+FIELDS: tuple[str, ...] = tuple(SCHEMA)
+
+
+def check(section) -> tuple[str, str] | None:
+    """Schema-level rule: a camera needs a mount."""
+    if section.mount is None:
+        return "mount", 'a vision sensor needs mount = "left" or "right"'
+    return None
 
 
 @dataclass(frozen=True)
