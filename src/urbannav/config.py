@@ -11,6 +11,7 @@ Loading never raises anything but :class:`urbannav.errors.InputError` for bad in
 
 from __future__ import annotations
 
+import copy
 import math
 import tomllib
 from collections.abc import Iterable, Mapping
@@ -495,8 +496,6 @@ def parse_set(expr: str) -> tuple[list[str], Any]:
 
 def apply_sets(data: dict[str, Any], sets: Iterable[str]) -> dict[str, Any]:
     """Apply ``--set`` overrides to a raw scenario mapping (a deep copy is returned)."""
-    import copy
-
     out = copy.deepcopy(data)
     for expr in sets:
         keys, value = parse_set(expr)
@@ -507,8 +506,6 @@ def apply_sets(data: dict[str, Any], sets: Iterable[str]) -> dict[str, Any]:
 def apply_overrides(data: dict[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
     """Apply ``{"dotted.path": value}`` overrides (Python values, as ``urbannav.run`` takes them)
     to a raw scenario mapping, exactly as ``--set path=value`` would (a deep copy is returned)."""
-    import copy
-
     out = copy.deepcopy(data)
     for path, value in overrides.items():
         keys = str(path).strip().split(".")

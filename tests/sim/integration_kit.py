@@ -99,8 +99,9 @@ _STUDIES: dict[tuple, object] = {}
 
 def study(runners, scenario):
     """``run_study(scenario)`` once per test session (memoised on the resolved scenario), with
-    the session's compiled closed loops. Not for ``vehicle.truth_process_noise`` studies: the
-    runner cache does not key on it (see test_integration_options.py)."""
+    the session's compiled closed loops. Not for ``vehicle.truth_process_noise`` studies, which
+    compile their own (the cache keys on the option only since the role-interfaces work;
+    test_integration_options.py checks that it does)."""
     from urbannav.config import dump_scenario
     from urbannav.sim.api import run_study
 

@@ -47,7 +47,7 @@ def matched(request):
         "vehicle.truth_process_noise=true",
         "filter.process_noise=1e-7",
     )
-    # a fresh compile: the shared runner cache does not key on truth_process_noise
+    # its own compiled loop (see integration_kit.study)
     return request.param, run_study(s)
 
 

@@ -24,7 +24,7 @@ def truth_pair(runners):
     enter the first step, so the noise-free twin keeps the paper's)."""
     sets = ("filter.delay_compensation=false", f"montecarlo.runs={RUNS}")
     clean = study(runners, quiet_test1(*sets))
-    noisy = run_study(  # a fresh compile (the runner cache does not key on this option)
+    noisy = run_study(  # its own compiled loop (not through the shared cache: see below)
         quiet_test1(*sets, f"filter.process_noise={Q_TRUTH}", "vehicle.truth_process_noise=true")
     )
     return clean, noisy
@@ -49,12 +49,10 @@ def test_truth_process_noise_has_the_filters_variance(truth_pair):
     assert np.all(np.isfinite(noisy.truth.values))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="runners.structure_key has no vehicle.truth_process_noise: a study with the option "
-    "reuses the compiled loop of one without it (and vice versa) - lead's file",
-)
 def test_runner_cache_keys_on_truth_process_noise():
+    """A study with truth process noise must not reuse the compiled loop of one without it
+    (the option is static in the loop; before it was in ``structure_key`` a sweep over it
+    silently ran every point without, or with, the noise)."""
     cache = RunnerCache()
     base = ("filter.delay_compensation=false", "montecarlo.duration_s=0.1")
     a = build_model(quiet_test1(*base))

@@ -79,8 +79,8 @@ BAD = {
         ["ads_rate=30.0", "sensors.ads.rate_hz"],
     ),
     "bad_type": (
-        '[[axes]]\nname = "k"\npath = "filter.kind"\nvalues = ["ekf", "ukf"]\n',
-        ["k=ukf", "filter.kind"],
+        '[[axes]]\nname = "k"\npath = "filter.kind"\nvalues = ["ekf", "pf"]\n',
+        ["k=pf", "filter.kind"],
     ),
     "repeated_values": (
         '[[axes]]\nname = "k"\npath = "filter.kind"\nvalues = ["ekf", "ekf"]\n',

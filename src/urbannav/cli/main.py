@@ -12,6 +12,7 @@ import sys
 
 import typer
 
+from urbannav import compile_cache
 from urbannav.errors import InputError
 
 
@@ -85,6 +86,7 @@ def main(argv: list[str] | None = None) -> None:
     """Console-script entry point; maps :class:`InputError` to exit status 2, a usage error
     (unknown command or option, missing or malformed argument) to click's usage message and
     exit status 2."""
+    compile_cache.enable()
     app = build_app()
     clicks, aborts = _click_exceptions()
     try:
