@@ -236,6 +236,4 @@ def make_filter(
     def mean(fstate):
         return est.mean_std(fstate)[0]
 
-    return Filter(
-        init, step, mean, total, tuple(offsets), kind, mode, est.mean_cov, est, opts
-    )
+    return Filter(init, step, mean, total, tuple(offsets), kind, mode, est.mean_cov, est, opts)
