@@ -86,7 +86,7 @@ def test_enkf_inflation_widens_the_ensemble(enkf):
     filter less overconfident: horizontal sigma at 1 s larger, time-mean NEES smaller."""
     base, infl = enkf["paper"], enkf["inflation"]
     assert np.all(_horizontal_sigma(infl)[-1] > 1.5 * _horizontal_sigma(base)[-1])
-    for st in ("h", "V_T", "alpha"):
+    for st in ("h", "V_T"):  # (measured 2.5x and 2.0x; alpha is pinned by the ADS)
         assert float(infl.sigma_rms.sel(state=st)[-1]) > float(base.sigma_rms.sel(state=st)[-1])
     assert float(infl.nees.mean()) < 0.5 * float(base.nees.mean())
 
@@ -94,10 +94,16 @@ def test_enkf_inflation_widens_the_ensemble(enkf):
 def test_enkf_localization_stops_the_horizontal_collapse(enkf):
     """With ``localization = "position"`` only GPS (and LTE) update x_N, x_E: in test 1 their
     spread then shrinks only with the 1 Hz GPS (about 1 m at t = 1 s), where the paper's
-    ENKF's collapses to centimetres within 100 AHRS analyses; its NEES falls accordingly."""
+    ENKF's collapses to centimetres within 100 AHRS analyses; its NEES falls accordingly and
+    its horizontal error with it (docs/sweeps.md; measured here 0.47 m against 1.21 m)."""
     base, loc = enkf["paper"], enkf["localization"]
     s0 = _horizontal_sigma(base)[0]
     np.testing.assert_array_equal(s0, _horizontal_sigma(loc)[0])  # the same initial ensembles
     assert np.all(_horizontal_sigma(loc)[-1] > 0.5 * s0)
     assert np.all(_horizontal_sigma(base)[-1] < 0.2 * s0)
     assert float(loc.nees.mean()) < 0.5 * float(base.nees.mean())
+
+    def horizontal_rms(ds):
+        return float(np.hypot(*ds.rms_final.sel(state=["x_N", "x_E"]).values))
+
+    assert horizontal_rms(loc) < horizontal_rms(base)

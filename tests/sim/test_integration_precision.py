@@ -131,18 +131,19 @@ def test_float64_agrees_with_float32_within_monte_carlo_error(child, runners):
 
 def test_noise_free_flight_is_close_in_both_precisions_but_not_identical(runners):
     """Where no noise enters (integration_kit.QUIET_TEST1, acquisition mode) the two precisions
-    fly the same flight: each state agrees within the float32 rounding of 2000 steps,
-    ``n eps32 max(|x|, 1)`` (x_N at 600 m: 0.07 m; measured 0.012 m), yet not bit for bit."""
+    fly the same flight: each state agrees within the float32 rounding of n = 2000 steps,
+    ``n u max(|x|, 1)`` with the unit roundoff u = 2^-24 (x_N at 600 m: 0.072 m, measured
+    0.012 m; the angles and rates: 1.2e-4, measured at most 2.7e-5), yet not bit for bit."""
     sets = ("filter.delay_compensation=false", "montecarlo.runs=8")
     d32 = study(runners, quiet_test1(*sets))
     d64 = study(runners, quiet_test1(*sets, "montecarlo.precision=float64"))
     assert (d32.attrs["dtype"], d64.attrs["dtype"]) == ("float32", "float64")
     assert d32.truth.dtype == np.float32 and d64.truth.dtype == np.float64
     n_steps = d64.sizes["time"] - 1
-    eps32 = float(np.finfo(np.float32).eps)
+    u = float(np.finfo(np.float32).eps) / 2
     for v in ("truth", "estimate"):
         a32, a64 = d32[v].values.astype(np.float64), d64[v].values
-        tol = n_steps * eps32 * np.maximum(np.abs(a64).max(axis=(0, 1)), 1.0)
+        tol = n_steps * u * np.maximum(np.abs(a64).max(axis=(0, 1)), 1.0)
         err = np.abs(a32 - a64).max(axis=(0, 1))
         assert np.all(err <= tol), (v, err, tol)
         assert err.max() > 0, v
