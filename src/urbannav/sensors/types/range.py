@@ -27,7 +27,7 @@ from pydantic import BeforeValidator, Field
 from urbannav.errors import InputError
 from urbannav.filters.interface import MeasModel
 from urbannav.sensors.types import Resolved, nested
-from urbannav.sensors.types.table import class_index
+from urbannav.sensors.types.table import sigma_valid as table_sigma_valid
 from urbannav.states import STATE_INDEX
 
 
@@ -164,7 +164,5 @@ def meas_model(inst) -> MeasModel:
     return MeasModel(h=lambda x, aux=None: ranges(x, b))
 
 
-def sigma_valid(inst, env, p, dtype):
-    """Constant sigma per beacon; availability by class."""
-    a, s = class_index(env)
-    return p.sigma_table[:, a, s], p.available[a, s]
+#: constant sigma per beacon (its class table), availability by class: the table model's rule
+sigma_valid = table_sigma_valid
