@@ -173,18 +173,36 @@ def test_cli_run_exits_2_and_writes_nothing(tmp_path, capsys):
     bad.write_text(text)
     out = tmp_path / "res"
     code, o, e = run_cli(capsys, "run", str(bad), "-o", str(out), "--runs", "2")
-    # one error line (run_cmd draws its progress bar before the model is built: that line is
-    # the lead's, see docs/routes.md)
-    lines = [ln for ln in (o + e).splitlines() if ln.startswith("error:")]
+    # one line: the route is checked before the progress bar is drawn
     assert code == 2
-    assert len(lines) == 1 and "guidance.route.segment[0]" in lines[0]
+    assert (o + e).strip().count("\n") == 0, o + e
+    assert (o + e).startswith("error:") and "guidance.route.segment[0]" in (o + e)
     assert not out.exists() and not (tmp_path / ".res.partial").exists()
-    # a route without a duration: exit 2 naming montecarlo.duration_s, giving the value
+    # `validate` plans the route too: same line, exit 2
+    code, o, e = run_cli(capsys, "validate", str(bad))
+    assert code == 2 and "guidance.route.segment[0]" in (o + e)
+
+
+def test_route_duration_from_route_length(tmp_path):
+    """Without montecarlo.duration_s a route flies its length at its airspeed, floored to the
+    recording grid: 774.1 m / 30 m/s = 25.80 s -> 25.8 s (record every 0.1 s)."""
+    from urbannav.city.routing import route_duration_s
+    from urbannav.config import load_scenario
+
     nodur = tmp_path / "nodur.toml"
     good = open(EXAMPLE).read().splitlines()
     nodur.write_text("\n".join(ln for ln in good if not ln.startswith("duration_s")))
-    code, o, e = run_cli(capsys, "run", str(nodur), "-o", str(out), "--runs", "2")
-    assert code == 2 and "montecarlo.duration_s" in (o + e) and not out.exists()
+    s = load_scenario(nodur)
+    t_route = route_duration_s(s)
+    assert t_route == pytest.approx(774.1 / 30.0, abs=0.05)
+    rec = s.output.record_every_steps * s.montecarlo.dt_s
+    assert s.montecarlo.duration_s == pytest.approx(np.floor(t_route / rec) * rec, abs=1e-9)
+    assert s.montecarlo.duration_s <= t_route and s.n_steps % s.output.record_every_steps == 0
+    # a coarser recording grid floors further; an explicit duration is kept
+    s2 = load_scenario(nodur, ["output.record_every_steps=100"])
+    assert s2.montecarlo.duration_s == pytest.approx(np.floor(t_route), abs=1e-9)
+    s3 = load_scenario(nodur, ["montecarlo.duration_s=10.0"])
+    assert s3.montecarlo.duration_s == 10.0
 
 
 def test_cli_render_route(tmp_path, capsys):

@@ -383,11 +383,46 @@ def route_duration_s(scenario, params: AircraftParams | None = None) -> float:
     return cr.route.duration_s()
 
 
+def default_duration_s(scenario, params: AircraftParams | None = None) -> float:
+    """The duration a route scenario gets when ``montecarlo.duration_s`` is not given: the
+    route's flight time at its airspeed, floored to the recording grid
+    (``record_every_steps * dt_s``), so that the flight ends on a record and never flies past
+    the route's end."""
+    mc = scenario.montecarlo
+    rec = scenario.output.record_every_steps * mc.dt_s
+    t_route = route_duration_s(scenario, params)
+    n_rec = math.floor(t_route / rec + 1e-9)
+    if n_rec < 1:
+        raise InputError(
+            f"the route takes {t_route:.2f} s, shorter than one record ({rec:g} s)",
+            field="guidance.route",
+        )
+    return round(n_rec * rec, 9)
+
+
+def check_route(scenario, params: AircraftParams | None = None) -> None:
+    """All checks of a route scenario without the guidance plan (cheap: for ``validate``)."""
+    from urbannav.vehicle.params import aircraft
+
+    params = params or aircraft(scenario.vehicle.params, **scenario.vehicle.overrides)
+    checked_route(scenario, params)
+
+
 def plan_for_scenario(scenario, params: AircraftParams, *, city: City | None = None):
     """The guidance plan of a ``profile = "route"`` scenario (``n_steps + 1`` steps), after the
-    checks: the route in the city (:func:`route_in_city`), the initial state on the route's
-    start (position 2 m, heading 3 deg, altitude 1 m), and ``montecarlo.duration_s`` given
-    explicitly (the engine's step count comes from it; the message gives the route's time)."""
+    checks of :func:`checked_route`."""
+    route = checked_route(scenario, params, city=city)
+    mc = scenario.montecarlo
+    g = scenario.guidance
+    return rt.plan_route(route, params, n_steps=scenario.n_steps + 1, dt_s=mc.dt_s,
+                         rho_bar=g.rho_bar)  # fmt: skip
+
+
+def checked_route(scenario, params: AircraftParams, *, city: City | None = None):
+    """The scenario's route after the checks: the route in the city (:func:`route_in_city`),
+    the initial state on the route's start (position 2 m, heading 3 deg, altitude 1 m), and
+    ``montecarlo.duration_s`` set (the engine's step count comes from it; loading a scenario
+    without it fills in :func:`default_duration_s`)."""
     g = scenario.guidance
     mc = scenario.montecarlo
     city = _city_of(scenario) if city is None else city
@@ -417,5 +452,4 @@ def plan_for_scenario(scenario, params: AircraftParams, *, city: City | None = N
             f"alt_m = {h0:g}); it is {off:.1f} m and {math.degrees(dpsi):.1f} deg off",
             field="vehicle.initial_state",
         )
-    return rt.plan_route(route, params, n_steps=scenario.n_steps + 1, dt_s=mc.dt_s,
-                         rho_bar=g.rho_bar)  # fmt: skip
+    return route

@@ -43,6 +43,9 @@ def register(app: typer.Typer) -> None:
         if seed is not None:
             sets.append(f"montecarlo.seed={seed}")
         s = load_scenario(scenario, sets)
+        from urbannav.sim.model import check_scenario
+
+        check_scenario(s)  # every input error (a route through a building, ...) before the bar
         from urbannav.results.store import check_writable
         from urbannav.sim.api import partial_dir_for
 
