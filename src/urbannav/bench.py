@@ -35,8 +35,11 @@ def _scenario(sets: list[str]) -> Scenario:
     return load_scenario(scenario_dir() / "test1.toml", sets)
 
 
-def bench_ours(kind: str, *, runs: int, particles: int, steps: int, reps: int) -> dict[str, Any]:
-    """Median throughput of the engine for ``kind`` over ``reps`` timed calls (after warm-up)."""
+def bench_ours(
+    kind: str, *, runs: int, particles: int, steps: int, reps: int, extra: tuple[str, ...] = ()
+) -> dict[str, Any]:
+    """Median throughput of the engine for ``kind`` over ``reps`` timed calls (after warm-up);
+    ``extra``: more ``--set`` overrides of test 1 (e.g. ``wind.turbulence=moderate``)."""
     from urbannav.sim.closed_loop import make_chunk_runner
     from urbannav.sim.model import build_model
     from urbannav.sim.montecarlo import MICRO_BATCH, run_keys
@@ -48,6 +51,7 @@ def bench_ours(kind: str, *, runs: int, particles: int, steps: int, reps: int) -
             f"filter.particles={particles}",
             f"montecarlo.duration_s={dur}",
             f"output.record_every_steps={steps}",
+            *extra,
         ]
     )
     m = build_model(s)
@@ -66,12 +70,13 @@ def bench_ours(kind: str, *, runs: int, particles: int, steps: int, reps: int) -
     med = statistics.median(times)
     n_runs = batches * MICRO_BATCH
     rs = n_runs * m.n_steps / med
+    members = m.filt.estimator.members  # ensemble size; 0 for a mean-and-covariance filter
     return {
         "run_steps_per_s": rs,
-        "particle_steps_per_s": rs * (particles if kind == "enkf" else 1),
+        "particle_steps_per_s": rs * max(members, 1),
         "runs": n_runs,
         "steps": m.n_steps,
-        "particles": particles if kind == "enkf" else 0,
+        "particles": members,
         "compile_and_first_call_s": compile_s,
         "times_s": times,
         "dtype": np.dtype(m.dtype).name,
@@ -251,8 +256,11 @@ def run_bench(
     peer_steps: int = 20,
     peers: bool = True,
     peer_model: str = "numpy",
+    turbulence: bool = False,
 ) -> dict[str, Any]:
-    """All figures of ``urbannav bench`` (see module docstring)."""
+    """All figures of ``urbannav bench`` (see module docstring). ``turbulence``: also the EKF
+    closed loop in moderate Dryden turbulence (``[wind] turbulence = "moderate"``) and the
+    ratio of its time per run-step to still air's (issue 14: at most 1.10)."""
     dev = jax.devices()[0]
     out: dict[str, Any] = {
         "backend": jax.default_backend(),
@@ -266,6 +274,8 @@ def run_bench(
     out["ekf"] = ekf
     out["ours_enkf_particle_steps_per_s"] = enkf["particle_steps_per_s"]
     out["ours_ekf_run_steps_per_s"] = ekf["run_steps_per_s"]
+    if turbulence:
+        out.update(bench_turbulence(runs=ekf_runs, steps=steps, reps=reps))
     if peers:
         try:
             import filterpy  # noqa: F401
@@ -287,3 +297,37 @@ def run_bench(
         out["ratio_filterpy"] = enkf["particle_steps_per_s"] / fp
         out["ratio_stonesoup"] = enkf["particle_steps_per_s"] / ss
     return out
+
+
+def bench_turbulence(*, runs: int, steps: int, reps: int) -> dict[str, Any]:
+    """The EKF closed loop of test 1 in still air and in moderate Dryden turbulence
+    (``[wind] turbulence = "moderate"``), timed alternately (still, turbulent, still, ...) so
+    that a shared machine's load falls on both alike: run-steps/s of each (medians) and the
+    median over pairs of the time ratio turbulent / still (issue 14: at most 1.10)."""
+    from urbannav.sim.closed_loop import make_chunk_runner
+    from urbannav.sim.model import build_model
+    from urbannav.sim.montecarlo import MICRO_BATCH, run_keys
+
+    base = ["filter.kind=ekf", f"montecarlo.duration_s={steps * 0.01}"]
+    base.append(f"output.record_every_steps={steps}")
+    turb = [*base, "wind.turbulence=moderate"]
+    models = [build_model(_scenario(base)), build_model(_scenario(turb))]
+    runners = [make_chunk_runner(m) for m in models]
+    batches = max(1, -(-runs // MICRO_BATCH))
+    keys = [run_keys(1, b * MICRO_BATCH, (b + 1) * MICRO_BATCH) for b in range(batches)]
+    for m, r in zip(models, runners, strict=True):
+        jax.block_until_ready(r(m.arrays, keys[0]))
+    times: list[list[float]] = [[], []]
+    for _ in range(reps):
+        for i, (m, r) in enumerate(zip(models, runners, strict=True)):
+            t0 = time.perf_counter()
+            jax.block_until_ready([r(m.arrays, k) for k in keys])
+            times[i].append(time.perf_counter() - t0)
+    n = batches * MICRO_BATCH * models[0].n_steps
+    ratios = [b / a for a, b in zip(times[0], times[1], strict=True)]
+    return {
+        "turbulence_still_run_steps_per_s": n / statistics.median(times[0]),
+        "turbulence_run_steps_per_s": n / statistics.median(times[1]),
+        "turbulence_time_ratio": statistics.median(ratios),
+        "turbulence_times_s": times,
+    }

@@ -60,6 +60,24 @@ class CitySection(_Strict):
     params: dict[str, float | int | str | bool] = Field(
         default_factory=dict, description="generator keyword arguments"
     )
+    origin: list[float] | None = Field(
+        None,
+        description="geodetic origin of the local frame [lat_deg, lon_deg, h_m] (WGS-84, "
+        "ellipsoidal height; default: the loaded data's own, Ann Arbor for generated cities)",
+    )
+
+    @field_validator("origin")
+    @classmethod
+    def _origin(cls, v: list[float] | None) -> list[float] | None:
+        if v is None:
+            return v
+        from urbannav.gnss.frames import check_origin
+
+        try:
+            o = check_origin(v, field="city.origin")
+        except InputError as ex:
+            raise ValueError(ex.message) from None
+        return [o.lat_deg, o.lon_deg, o.h_m]
 
     @model_validator(mode="after")
     def _one_source(self) -> CitySection:
@@ -286,6 +304,20 @@ class _FilterCommon(_Strict):
     )
     process_noise: float = Field(1e-4, gt=0, description="Q = process_noise * I_12 (Sec. IV.C)")
     process_noise_diag: list[float] | None = Field(None, description="12 diagonal entries of Q")
+    wind: Literal["unknown", "estimate"] | None = Field(
+        None,
+        description="unknown (default): the wind is an unmodelled disturbance; estimate: the "
+        "horizontal wind (w_N, w_E) as random-walk states augmenting the estimator",
+    )
+    wind_sigma0_mps: float | None = Field(
+        None, gt=0, description="wind = estimate: initial 1-sigma of w_N, w_E (default 2 m/s)"
+    )
+    wind_process_noise: float | None = Field(
+        None,
+        gt=0,
+        description="wind = estimate: random-walk variance per step of w_N, w_E in (m/s)^2 "
+        "(default 1e-4)",
+    )
 
     @field_validator("process_noise_diag")
     @classmethod
@@ -324,6 +356,96 @@ FilterSection = create_model(
 )
 
 
+# --------------------------------------------------------------------------- wind
+class UrbanWindSection(_Strict):
+    """``[wind.urban]``: the canyon's own wind (urbannav.wind.urban; off by default)."""
+
+    enabled: bool = False
+    along_factor: float = Field(
+        0.8, ge=0, description="along-street multiplier when fully sheltered"
+    )
+    cross_factor: float = Field(
+        0.2, ge=0, le=1, description="cross-street multiplier when fully sheltered"
+    )
+    exposure_length_m: float = Field(
+        10.0, gt=0, description="distance over which sheltering follows the street class"
+    )
+    shelter: list[list[float]] | None = Field(
+        None, description="3x3 sheltering target by [ALT][SL] in [0, 1] (default: see docs/wind.md)"
+    )
+
+    @field_validator("shelter")
+    @classmethod
+    def _table(cls, v: list[list[float]] | None) -> list[list[float]] | None:
+        if v is not None:
+            if len(v) != 3 or any(len(r) != 3 for r in v):
+                raise ValueError("table must be 3x3 by [ALT][SL]")
+            if any(not (math.isfinite(x) and 0 <= x <= 1) for r in v for x in r):
+                raise ValueError("entries must be in [0, 1]")
+        return v
+
+
+class WindSection(_Strict):
+    """``[wind]``: steady wind (a vector or a speed and the direction it blows from) at a
+    reference height, optional log-law shear, Dryden turbulence (MIL-F-8785C low altitude),
+    the urban reduced-order model (docs/wind.md). Absent: still air (the paper's case)."""
+
+    vector_mps: list[float] | None = Field(
+        None, description="steady wind [w_N, w_E] at ref_height_m (m/s, the direction it moves to)"
+    )
+    speed_mps: float | None = Field(None, ge=0, description="steady wind speed at ref_height_m")
+    from_deg: float | None = Field(
+        None, ge=-360, le=360, description="direction the wind blows from (deg clockwise from N)"
+    )
+    ref_height_m: float = Field(10.0, gt=0, description="height of the given steady wind")
+    roughness_m: float | None = Field(
+        None, gt=0, description="log-law roughness length z0 (none: no shear)"
+    )
+    turbulence: Literal["none", "light", "moderate", "severe"] = Field(
+        "none", description="Dryden level: W20 = 15 / 30 / 45 kt"
+    )
+    w20_mps: float | None = Field(None, ge=0, description="override of the level's W20 (m/s)")
+    sigma_u_mps: float | None = Field(None, ge=0, description="override of sigma_u")
+    sigma_v_mps: float | None = Field(None, ge=0, description="override of sigma_v")
+    sigma_w_mps: float | None = Field(None, ge=0, description="override of sigma_w")
+    L_u_m: float | None = Field(None, gt=0, description="override of the scale length L_u")
+    L_v_m: float | None = Field(None, gt=0, description="override of L_v")
+    L_w_m: float | None = Field(None, gt=0, description="override of L_w")
+    urban: UrbanWindSection = Field(default_factory=UrbanWindSection)
+
+    @field_validator("vector_mps")
+    @classmethod
+    def _vector(cls, v: list[float] | None) -> list[float] | None:
+        if v is not None and len(v) != 2:
+            raise ValueError(f"needs 2 entries [w_N, w_E] (got {len(v)})")
+        return v
+
+    @model_validator(mode="after")
+    def _one_form(self) -> WindSection:
+        if self.vector_mps is not None and (
+            self.speed_mps is not None or self.from_deg is not None
+        ):
+            raise ValueError("give either vector_mps or speed_mps with from_deg, not both")
+        if (self.speed_mps is None) != (self.from_deg is None):
+            raise _SubFieldError(
+                "from_deg" if self.from_deg is None else "speed_mps",
+                "speed_mps and from_deg go together",
+                None,
+            )
+        if self.roughness_m is not None and self.roughness_m >= self.ref_height_m:
+            raise _SubFieldError("roughness_m", "must be below ref_height_m", self.roughness_m)
+        return self
+
+    def base_ne(self) -> tuple[float, float]:
+        """The steady wind ``(w_N, w_E)`` at ``ref_height_m`` (m/s)."""
+        if self.vector_mps is not None:
+            return float(self.vector_mps[0]), float(self.vector_mps[1])
+        if self.speed_mps is None:
+            return 0.0, 0.0
+        chi = math.radians(self.from_deg)
+        return -self.speed_mps * math.cos(chi), -self.speed_mps * math.sin(chi)
+
+
 # --------------------------------------------------------------------------- montecarlo, output
 class MonteCarloSection(_Strict):
     """``[montecarlo]``: Table 7 (500 runs, 20 s, dt 0.01 s)."""
@@ -334,6 +456,21 @@ class MonteCarloSection(_Strict):
     dt_s: float = Field(0.01, gt=0, le=1.0)
     chunk_runs: int = Field(50, ge=1, description="runs per jitted chunk (memory)")
     precision: Literal["float32", "float64"] = "float32"
+    epoch: str = Field(
+        "2024-06-01T12:00:00Z",
+        description="UTC time of t = 0 (ISO 8601), for the satellites of GNSS sensors",
+    )
+
+    @field_validator("epoch", mode="before")
+    @classmethod
+    def _epoch(cls, v: Any) -> str:
+        from urbannav.gnss.frames import parse_epoch
+
+        try:
+            t = parse_epoch(v, field="montecarlo.epoch")
+        except InputError as ex:
+            raise ValueError(ex.message) from None
+        return t.isoformat().replace("+00:00", "Z")
 
     @model_validator(mode="after")
     def _whole_steps(self) -> MonteCarloSection:
@@ -369,6 +506,7 @@ class Scenario(_Strict):
     filter: FilterSection = Field(default_factory=FilterSection)
     montecarlo: MonteCarloSection = Field(default_factory=MonteCarloSection)
     output: OutputSection = Field(default_factory=OutputSection)
+    wind: WindSection | None = Field(None, description="the air (absent: still air)")
 
     @field_validator("sensors")
     @classmethod
@@ -380,6 +518,22 @@ class Scenario(_Strict):
 
     @model_validator(mode="after")
     def _cross(self) -> Scenario:
+        if self.wind is not None:
+            w = self.wind
+            n, e = w.base_ne()
+            speed = math.hypot(n, e)
+            if w.roughness_m is not None:  # the log law at the flight altitude
+                z0 = w.roughness_m
+                h = max(self.guidance.alt_m, z0)
+                speed *= math.log(h / z0) / math.log(w.ref_height_m / z0)
+            if speed >= self.guidance.airspeed_mps:
+                key = "vector_mps" if w.vector_mps is not None else "speed_mps"
+                raise _CrossFieldError(
+                    f"wind.{key}",
+                    f"steady wind of {speed:.3g} m/s at the flight altitude is not below the "
+                    f"commanded airspeed guidance.airspeed_mps = {self.guidance.airspeed_mps}",
+                    w.vector_mps if w.vector_mps is not None else w.speed_mps,
+                )
         dt = self.montecarlo.dt_s
         for name, s in self.sensors.items():
             if s.round_to_steps:
@@ -446,11 +600,34 @@ def _format_validation_error(err: ValidationError, file: str) -> InputError:
 
 
 def scenario_from_dict(data: Mapping[str, Any], *, file: str = "") -> Scenario:
-    """Validate a plain mapping (the parsed TOML) into a :class:`Scenario`."""
+    """Validate a plain mapping (the parsed TOML) into a :class:`Scenario`.
+
+    A route (``guidance.profile = "route"``) without ``montecarlo.duration_s`` gets the
+    route's flight time at its airspeed, floored to the recording grid
+    (:func:`urbannav.city.routing.default_duration_s`; this plans the route, so its errors
+    appear here)."""
     try:
-        return Scenario.model_validate(data)
+        s = Scenario.model_validate(data)
     except ValidationError as err:
         raise _format_validation_error(err, file) from None
+    if s.guidance.profile == "route" and "duration_s" not in s.montecarlo.model_fields_set:
+        from urbannav.city.routing import default_duration_s
+
+        try:
+            t = default_duration_s(s)
+        except InputError as err:
+            if not err.file:
+                err.file = file
+            raise
+        full = copy.deepcopy(dict(data))
+        mc = dict(full.get("montecarlo") or {})
+        mc["duration_s"] = t
+        full["montecarlo"] = mc
+        try:
+            s = Scenario.model_validate(full)
+        except ValidationError as err:
+            raise _format_validation_error(err, file) from None
+    return s
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:

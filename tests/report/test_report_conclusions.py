@@ -2,7 +2,6 @@
 the report's explanations attached by the finding's name."""
 
 import numpy as np
-import pytest
 import xarray as xr
 
 from urbannav.report import conclusions as C
@@ -35,34 +34,64 @@ def ds(xn_first, xn_final, xe_first=None, xe_final=None, sigma_final=1.0, n=5, m
     )
 
 
+# --------------------------------------------------------------------------- the grading rule
+def test_grade_has_four_branches():
+    assert C.grade([True, True]) == C.REPRODUCED
+    assert C.grade([True, False]) == C.PARTLY
+    assert C.grade([False, False]) == C.NOT_REPRODUCED
+    assert C.grade([]) == C.NOT_CHECKED
+
+
+def test_combine_has_four_branches():
+    assert C.combine([C.REPRODUCED, C.REPRODUCED, C.NOT_CHECKED]) == C.REPRODUCED
+    assert C.combine([C.NOT_REPRODUCED, C.NOT_REPRODUCED]) == C.NOT_REPRODUCED
+    assert C.combine([C.REPRODUCED, C.NOT_REPRODUCED]) == C.PARTLY
+    assert C.combine([C.PARTLY, C.PARTLY]) == C.PARTLY
+    assert C.combine([C.NOT_CHECKED]) == C.NOT_CHECKED
+    assert C.combine([]) == C.NOT_CHECKED
+
+
+def checks_of(finding):
+    return {(c.key, c.filter): c for c in finding.checks}
+
+
 # --------------------------------------------------------------------------- LTE (tests 1 vs 2)
-def lte_res(rms1, rms2, sig1, sig2, cols=("ekf_delay",)):
+def lte_res(rms1, rms2, sig1, sig2, cols=("ekf_delay",), xe2=None):
     return {
         "test1": {c: ds(1.0, rms1, sigma_final=sig1) for c in cols},
-        "test2": {c: ds(1.0, rms2, sigma_final=sig2) for c in cols},
+        "test2": {c: ds(1.0, rms2, xe_final=xe2, sigma_final=sig2) for c in cols},
     }
 
 
-def test_lte_branches():
+def test_lte_checks_per_filter_and_branch():
     f = C.lte_barely_changes_rms_but_shrinks_bounds
-    assert f({}).reproduced is None
-    assert f({"test1": {"ekf_delay": ds(1, 1)}}).reproduced is None  # test 2 missing
-    # the column must be present in both tests
-    assert (
-        f({"test1": {"ekf_delay": ds(1, 1)}, "test2": {"enkf_delay": ds(1, 1)}}).reproduced is None
-    )
-    assert f(lte_res(1.0, 1.1, 1.0, 0.8)).reproduced is True
-    assert f(lte_res(1.0, 1.25, 1.0, 0.8)).reproduced is True  # 25 % is still "barely"
-    assert f(lte_res(1.0, 1.3, 1.0, 0.8)).reproduced is False  # RMS changes by 30 %
-    assert f(lte_res(1.0, 0.7, 1.0, 0.8)).reproduced is False  # ... either way
-    assert f(lte_res(1.0, 1.0, 1.0, 1.0)).reproduced is False  # sigma not smaller with LTE
-    assert f(lte_res(1.0, 1.0, 1.0, 1.2)).reproduced is False
+    assert f({}).verdict == C.NOT_CHECKED
+    assert f({"test1": {"ekf_delay": ds(1, 1)}}).verdict == C.NOT_CHECKED  # test 2 missing
+    ok = f(lte_res(1.0, 1.1, 1.0, 0.8))
+    assert ok.verdict == C.REPRODUCED and ok.reproduced is True
+    assert f(lte_res(1.0, 1.25, 1.0, 0.8)).verdict == C.REPRODUCED  # 25 % is still "barely"
+    # RMS of both states changes by 30 %: that check fails, the bounds check holds: partly
+    r = f(lte_res(1.0, 1.3, 1.0, 0.8))
+    c = checks_of(r)
+    assert c[("lte.rms", "EKF (delay)")].verdict == C.NOT_REPRODUCED
+    assert c[("lte.bounds", "EKF (delay)")].verdict == C.REPRODUCED
+    assert r.verdict == C.PARTLY and r.reproduced is False
+    # only x_E changes by 30 %: the RMS check is partly
+    r = f(lte_res(1.0, 1.0, 1.0, 0.8, xe2=1.3))
+    assert checks_of(r)[("lte.rms", "EKF (delay)")].verdict == C.PARTLY
+    # bounds not smaller: not reproduced for that check
+    r = f(lte_res(1.0, 1.0, 1.0, 1.2))
+    assert checks_of(r)[("lte.bounds", "EKF (delay)")].verdict == C.NOT_REPRODUCED
+    # per filter: the EKF holds while the ENKF fails, and the report says which
     both = lte_res(1.0, 1.0, 1.0, 0.8, cols=("ekf_delay", "enkf_delay"))
-    assert f(both).reproduced is True
-    both["test2"]["enkf_delay"] = ds(1.0, 2.0, sigma_final=0.8)  # one column fails: all fail
-    got = f(both)
-    assert got.reproduced is False and got.key == "lte"
-    assert "enkf_delay x_N: RMS 1.00 -> 2.00 m (100 % change)" in got.evidence
+    both["test2"]["enkf_delay"] = ds(1.0, 2.0, sigma_final=0.8)
+    r = f(both)
+    c = checks_of(r)
+    assert c[("lte.rms", "EKF (delay)")].verdict == C.REPRODUCED
+    assert c[("lte.rms", "ENKF (delay)")].verdict == C.NOT_REPRODUCED
+    assert "x_N 1.00 -> 2.00 m (100 %)" in c[("lte.rms", "ENKF (delay)")].ours
+    assert "x_N 0.66 -> 0.71 m (8 %)" in c[("lte.rms", "EKF (delay)")].paper  # Table 9
+    assert r.verdict == C.PARTLY
 
 
 # --------------------------------------------------------------------------- ENKF vs EKF
@@ -70,165 +99,157 @@ def pair(e0, ef, n0, nf):
     return {"ekf_delay": ds(e0, ef), "enkf_delay": ds(n0, nf)}
 
 
-def test_enkf_branches():
+def test_enkf_checks_are_separate():
     f = C.enkf_starts_lower_then_drifts
-    assert f({}).reproduced is None
-    assert f({"test1": {"ekf_delay": ds(1, 1)}}).reproduced is None  # no ENKF
-    assert f({"test5": pair(2, 1, 0.5, 1)}).reproduced is None  # only tests 1-4 count
-    good = pair(2.0, 1.0, 0.5, 1.2)
-    assert f({"test1": good}).reproduced is True
-    assert f({"test1": pair(2.0, 1.0, 1.0, 1.2)}).reproduced is False  # t=0 not below half
-    assert f({"test1": pair(2.0, 1.0, 0.5, 1.5)}).reproduced is False  # final ratio 1.5
-    assert f({"test1": pair(2.0, 1.0, 0.5, 0.66)}).reproduced is False  # final below EKF/1.5
-    assert f({"test1": pair(2.0, 1.0, 0.9, 0.8)}).reproduced is False  # not growing
-    # 75 % of the (test, state) pairs must meet all criteria: 3 of 4 does, 2 of 4 does not
-    one_bad = {"ekf_delay": ds(2.0, 1.0), "enkf_delay": ds(0.5, 1.2, xe_first=1.5)}
-    r = f({"test1": good, "test3": one_bad})
-    assert r.reproduced is True and "3/4 pairs meet" in r.evidence
-    r = f({"test1": one_bad, "test3": one_bad})
-    assert r.reproduced is False and "2/4 pairs meet" in r.evidence and r.key == "enkf"
+    assert f({}).verdict == C.NOT_CHECKED
+    assert f({"test5": pair(2, 1, 0.5, 1)}).verdict == C.NOT_CHECKED  # only tests 1-4 count
+    good = f({"test1": pair(2.0, 1.0, 0.5, 1.2)})
+    assert good.verdict == C.REPRODUCED
+    # starts lower and grows, but settles at twice the EKF's: that check alone fails
+    r = f({"test1": pair(2.0, 1.0, 0.03, 2.0)})
+    c = {k: v.verdict for (k, _), v in checks_of(r).items()}
+    assert c == {
+        "enkf.starts_lower": C.REPRODUCED,
+        "enkf.grows": C.REPRODUCED,
+        "enkf.settles": C.NOT_REPRODUCED,
+    }
+    assert r.verdict == C.PARTLY
+    # the paper's own ratios beside ours (Table 9: 0.67 / 0.66)
+    assert "test1 x_N x1.02" in checks_of(r)[("enkf.settles", "ENKF (delay) vs EKF (delay)")].paper
+    assert f({"test1": pair(2.0, 1.0, 1.0, 1.2)}).checks[0].verdict == C.NOT_REPRODUCED
+    assert f({"test1": pair(2.0, 1.0, 0.9, 0.8)}).checks[1].verdict == C.NOT_REPRODUCED
+    # one test settles, another does not: partly
+    r = f({"test1": pair(2.0, 1.0, 0.5, 1.2), "test3": pair(2.0, 1.0, 0.5, 1.6)})
+    assert r.checks[2].verdict == C.PARTLY
+    # the ratio bounds are strict on both sides
+    assert f({"test1": pair(2.0, 1.0, 0.5, 0.66)}).checks[2].verdict == C.NOT_REPRODUCED
+    assert f({"test1": pair(2.0, 1.0, 0.5, 1.5)}).checks[2].verdict == C.NOT_REPRODUCED
 
 
 # --------------------------------------------------------------------------- canyon vs open
-def canyon_res(open1, open2, can3, can4, col="ekf_delay"):
+def canyon_res(open1, open2, can3, can4, col="ekf_delay", xe_can=None):
     res = {}
     for t, v in (("test1", open1), ("test2", open2), ("test3", can3), ("test4", can4)):
         if v is not None:
-            res[t] = {col: ds(1.0, v)}
+            xe = xe_can if (xe_can is not None and t in ("test3", "test4")) else None
+            res[t] = {col: ds(1.0, v, xe_final=xe)}
     return res
 
 
-def test_canyon_branches():
+def test_canyon_checks_per_column():
     f = C.canyon_exceeds_open
-    assert f({}).reproduced is None
-    assert f(canyon_res(1.0, 1.0, None, None)).reproduced is None  # no canyon
-    assert f(canyon_res(None, None, 2.0, 2.0)).reproduced is None  # no open space
-    assert f(canyon_res(1.0, 1.2, 1.5, 2.0)).reproduced is True
-    assert f(canyon_res(1.0, None, None, 2.0)).reproduced is True  # one of each suffices
-    # the largest open-space error against the smallest canyon error
-    assert f(canyon_res(1.0, 1.6, 1.5, 2.0)).reproduced is False
-    assert f(canyon_res(1.0, 1.2, 2.0, 1.1)).reproduced is False
-    assert f(canyon_res(1.0, 1.5, 1.5, 2.0)).reproduced is False  # equal is not "exceeds"
-    # every column counts
+    assert f({}).verdict == C.NOT_CHECKED
+    assert f(canyon_res(1.0, 1.0, None, None)).verdict == C.NOT_CHECKED  # no canyon
+    assert f(canyon_res(1.0, 1.2, 1.5, 2.0)).verdict == C.REPRODUCED
+    assert f(canyon_res(1.0, None, None, 2.0)).verdict == C.REPRODUCED  # one of each suffices
+    assert f(canyon_res(1.0, 1.6, 1.5, 2.0)).verdict == C.NOT_REPRODUCED
+    assert f(canyon_res(1.0, 1.5, 1.5, 2.0)).verdict == C.NOT_REPRODUCED  # equal: no
+    assert f(canyon_res(1.0, 1.2, 1.5, 2.0, xe_can=0.5)).verdict == C.PARTLY  # x_N only
     res = canyon_res(1.0, 1.0, 2.0, 2.0)
     for t, v in (("test1", 1.0), ("test3", 0.5)):
         res[t]["enkf_delay"] = ds(1.0, v)
     r = f(res)
-    assert r.reproduced is False and r.key == "canyon"
-    assert "2/4 comparisons have canyon > open" in r.evidence
+    c = checks_of(r)
+    assert c[("canyon.ekf_delay", "EKF (delay)")].verdict == C.REPRODUCED
+    assert c[("canyon.enkf_delay", "ENKF (delay)")].verdict == C.NOT_REPRODUCED
+    assert r.verdict == C.PARTLY
 
 
 # --------------------------------------------------------------------------- sinusoids
-def test_sinusoid_branches():
+def test_sinusoid_checks():
     f = C.descending_first_best
 
     def sin(up, down, const):
         return {"sinusoid up": up, "sinusoid down": down, "constant 75 m": const}
 
-    assert f({}).reproduced is None
+    assert f({}).verdict == C.NOT_CHECKED
     full = sin(ds(0, 0, mean=2.0), ds(0, 0, mean=1.0), ds(0, 0, mean=1.5))
-    assert f({k: v for k, v in full.items() if k != "constant 75 m"}).reproduced is None
-    assert f(full).reproduced is True
-    # beats climbing-first but not constant altitude
-    assert f(sin(ds(0, 0, mean=2.0), ds(0, 0, mean=1.0), ds(0, 0, mean=0.9))).reproduced is False
-    # beats constant altitude but not climbing-first
-    assert f(sin(ds(0, 0, mean=0.9), ds(0, 0, mean=1.0), ds(0, 0, mean=1.5))).reproduced is False
+    assert f(full).verdict == C.REPRODUCED
+    r = f(sin(ds(0, 0, mean=2.0), ds(0, 0, mean=1.0), ds(0, 0, mean=0.9)))
+    assert [c.verdict for c in r.checks] == [C.REPRODUCED, C.NOT_REPRODUCED]
+    assert r.verdict == C.PARTLY
     # x_N fine, x_E not: the time mean (not the final value) of each state is compared
     down = ds(1.0, 1.0, xe_first=3.0, xe_final=0.1)  # x_E mean 1.55, final 0.1
     r = f(sin(ds(0, 0, mean=1.5), down, ds(0, 0, mean=1.5)))
-    assert r.reproduced is False and r.key == "sinusoid"
-    assert "x_E time-mean RMS: down 1.55" in r.evidence
+    assert [c.verdict for c in r.checks] == [C.PARTLY, C.PARTLY]
+    assert "x_E time-mean RMS: down 1.55" in r.checks[0].ours
+    assert f(sin(ds(0, 0, mean=1), ds(0, 0, mean=2), ds(0, 0, mean=1))).verdict == C.NOT_REPRODUCED
 
 
 # --------------------------------------------------------------------------- Appendix B
-def test_gain_branches():
+def test_gain_checks():
     f = C.gain_error_falls_but_stays_large
     a = np.array
-    assert f({}, {}).reproduced is None
-    assert f({10: a([4.0])}, {10: a([5.0])}).reproduced is None  # one N only
+    assert f({}, {}).verdict == C.NOT_CHECKED
+    assert f({10: a([4.0])}, {10: a([5.0])}).verdict == C.NOT_CHECKED  # one N only
     gn = {10: a([5.0]), 100: a([5.0]), 1000: a([5.0])}
-    assert f({10: a([4.0]), 100: a([2.0]), 1000: a([1.0])}, gn).reproduced is True
-    # not strictly decreasing: rises at the middle N, or stays level
-    assert f({10: a([4.0]), 100: a([4.5]), 1000: a([1.0])}, gn).reproduced is False
-    assert f({10: a([2.0]), 100: a([2.0]), 1000: a([1.0])}, gn).reproduced is False
-    # falls, but at the largest N the error is only 10 % of the gain (not > 10 %)
+    assert f({10: a([4.0]), 100: a([2.0]), 1000: a([1.0])}, gn).verdict == C.REPRODUCED
+    # falls from 10 to 100, rises to 1000: partly
+    r = f({10: a([4.0]), 100: a([2.0]), 1000: a([3.0])}, gn)
+    assert r.checks[0].verdict == C.PARTLY and r.checks[1].verdict == C.REPRODUCED
+    assert f({10: a([1.0]), 100: a([2.0]), 1000: a([3.0])}, gn).checks[0].verdict == (
+        C.NOT_REPRODUCED
+    )
+    # at the largest N only 10 % of the gain (not > 10 %)
     r = f({10: a([4.0]), 100: a([2.0]), 1000: a([0.5])}, gn)
-    assert r.reproduced is False and "10 % of ||K||_F" in r.evidence and r.key == "gain"
-    # time means ignore NaN (a step without a gain), in the error and in the gain norm
-    r = f({10: a([4.0, np.nan]), 100: a([np.nan, 2.0])}, {100: a([5.0, np.nan]), 10: a([1.0])})
-    assert r.reproduced is True and "40 % of ||K||_F" in r.evidence
-    # the order of the mapping does not matter (N are sorted)
-    r = f({1000: a([1.0]), 10: a([4.0]), 100: a([2.0])}, gn)
-    assert r.reproduced is True and "N=10: 4, N=100: 2, N=1000: 1" in r.evidence
+    assert r.checks[1].verdict == C.NOT_REPRODUCED and "10 % of ||K||_F" in r.checks[1].ours
+    # NaN steps are ignored; N are sorted
+    r = f({1000: a([1.0, np.nan]), 10: a([4.0]), 100: a([2.0])}, gn)
+    assert r.verdict == C.REPRODUCED and "N=10: 4, N=100: 2, N=1000: 1" in r.checks[0].ours
+    # other forms of the error: the one whose minimum is nearest five is named
+    forms = {"normalised": {1000: a([6.0, 4.5, 0.0])}, "vs EKF P": {1000: a([20.0, 30.0])}}
+    r = f({10: a([4.0]), 1000: a([1.0, 2.0])}, {10: a([5.0]), 1000: a([5.0])}, forms)
+    assert "normalised 5.25 / 4.5" in r.checks[1].ours
+    assert "closest to the paper's minimum of five: normalised" in r.checks[1].ours
 
 
 # --------------------------------------------------------------------------- render
-def _all_failing() -> list[C.Finding]:
-    """One NOT-reproduced finding from each verdict function."""
+def _findings():
     return [
-        C.lte_barely_changes_rms_but_shrinks_bounds(lte_res(1.0, 2.0, 1.0, 0.8)),
-        C.enkf_starts_lower_then_drifts({"test1": pair(2.0, 1.0, 1.9, 1.2)}),
-        C.canyon_exceeds_open(canyon_res(2.0, 2.0, 1.0, 1.0)),
-        C.descending_first_best(
-            {
-                "sinusoid up": ds(0, 0, mean=1.0),
-                "sinusoid down": ds(0, 0, mean=2.0),
-                "constant 75 m": ds(0, 0, mean=1.0),
-            }
-        ),
-        C.gain_error_falls_but_stays_large({10: np.array([1.0]), 20: np.array([2.0])}, {20: [5]}),
+        C.lte_barely_changes_rms_but_shrinks_bounds(lte_res(1.0, 1.0, 1.0, 0.8)),
+        C.enkf_starts_lower_then_drifts({"test1": pair(2.0, 1.0, 0.03, 2.0)}),
+        C.canyon_exceeds_open({}),
     ]
 
 
-def _sections(text: str) -> dict[str, str]:
-    """report.md split by finding: claim -> the section's text."""
-    out = {}
-    for part in text.split("\n## ")[1:]:
-        claim, _, body = part.partition("\n")
-        out[claim] = body
-    return out
-
-
-def test_every_verdict_has_its_own_explanation():
-    findings = _all_failing()
-    assert all(f.reproduced is False for f in findings)
-    assert sorted(f.key for f in findings) == sorted(C.WHY)  # one explanation each, no spare
-    secs = _sections(C.render(findings, "# H"))
-    assert len(secs) == 5
-    for f in findings:
-        assert f"*Why it differs:* {C.WHY[f.key]}" in secs[f.claim], f.key
-        others = [v for k, v in C.WHY.items() if k != f.key]
-        assert not any(o in secs[f.claim] for o in others), f.key
-
-
-@pytest.mark.parametrize("order", ["reversed", "rotated"])
-def test_explanations_follow_the_name_not_the_order(order):
-    findings = _all_failing()
-    keys = [f.key for f in findings]
-    if order == "reversed":
-        why_keys, fs = keys[::-1], findings
-    else:  # both the mapping and the findings in other orders
-        why_keys, fs = keys[2:] + keys[:2], findings[::-1]
-    why = {k: f"explanation of {k}" for k in why_keys}
-    secs = _sections(C.render(fs, "# H", why=why))
-    for f in fs:
-        assert f"*Why it differs:* explanation of {f.key}\n" in secs[f.claim]
-        assert secs[f.claim].count("*Why it differs:*") == 1
-
-
-def test_render_shows_explanations_only_for_failures_with_one():
-    ok = C.lte_barely_changes_rms_but_shrinks_bounds(lte_res(1.0, 1.0, 1.0, 0.8))
-    none = C.canyon_exceeds_open({})
-    bad = C.enkf_starts_lower_then_drifts({"test1": pair(2.0, 1.0, 1.9, 1.2)})
-    assert (ok.reproduced, none.reproduced, bad.reproduced) == (True, None, False)
-    text = C.render([ok, none, bad], "# Header", why={"lte": "L", "canyon": "C"})
-    secs = _sections(text)
+def test_render_has_the_verdict_table_and_reasons_only_where_different():
+    fs = _findings()
+    text = C.render(fs, "# Header")
     assert text.startswith("# Header\n")
-    assert "**Verdict: reproduced.**" in secs[ok.claim] and "Why" not in secs[ok.claim]
-    assert "**Verdict: not checked.**" in secs[none.claim] and "Why" not in secs[none.claim]
-    # a failure whose name has no explanation gets none (not a neighbour's)
-    assert "**Verdict: NOT reproduced.**" in secs[bad.claim] and "Why" not in secs[bad.claim]
-    assert "Figures: [fig12_open_space.png](fig12_open_space.png)" in secs[bad.claim]
+    assert "| conclusion | check | filter | verdict |" in text
+    assert (
+        "| 2 | ENKF settles at EKF levels | ENKF (delay) vs EKF (delay) | not reproduced |" in text
+    )
+    assert (
+        "| 2 | ENKF starts far below the EKF | ENKF (delay) vs EKF (delay) | reproduced |" in text
+    )
+    assert "| 3 | canyon RMS above open-space RMS | - | not checked |" in text
+    assert text.count("*Why it differs:*") == 1
+    assert f"*Why it differs:* {C.WHY['enkf.settles']}" in text
+    assert "**Verdict: partly.**" in text and "**Verdict: reproduced.**" in text
+    assert C.criteria_text() in text
+    # the reasons follow the check's name, not the order of the mapping
+    why = {k: f"reason of {k}" for k in reversed(list(C.WHY))}
+    assert "*Why it differs:* reason of enkf.settles\n" in C.render(fs, "# H", why=why) + "\n"
+
+
+def test_every_check_key_has_a_reason():
+    keys = set()
+    res = {
+        t: {col: ds(1.0, 1.0) for col in ("ekf_no_delay", "ekf_delay", "enkf_delay")}
+        for t in ("test1", "test2", "test3", "test4")
+    }
+    sin = {"sinusoid up": ds(1, 1), "sinusoid down": ds(1, 1), "constant 75 m": ds(1, 1)}
+    a = np.array
+    for f in (
+        C.lte_barely_changes_rms_but_shrinks_bounds(res),
+        C.enkf_starts_lower_then_drifts(res),
+        C.canyon_exceeds_open(res),
+        C.descending_first_best(sin),
+        C.gain_error_falls_but_stays_large({1: a([1.0]), 2: a([1.0])}, {2: a([1.0])}),
+    ):
+        keys |= {c.key for c in f.checks}
+    assert keys == set(C.WHY)
 
 
 # --------------------------------------------------------------------------- tables

@@ -23,6 +23,7 @@ def test_types_and_table1_states():
         "gps_imu",
         "ads_imu",
         "range",  # not in the paper: ranges to beacons (nonlinear h)
+        "gnss",  # not in the paper: GNSS from the city's geometry (issue 13)
     )
     table1 = {
         "gps": ("x_N", "x_E", "h", "V_T"),

@@ -38,7 +38,9 @@ def test_list_json_shows_tables_4_5_6():
     assert tb["lte_horizontal"]["values"]["ALT-2"]["SL-2"] == 3.48
     assert tb["lte_horizontal"]["values"]["ALT-3"]["SL-3"] == 6.26
     assert tb["lte_horizontal"]["towers"]["ALT-3"]["SL-1"] == "7-10"
-    assert set(t) == {"gps", "ahrs", "ads", "imu", "vision", "lte", "gps_imu", "ads_imu", "range"}
+    assert set(t) == {
+        "gps", "ahrs", "ads", "imu", "vision", "lte", "gps_imu", "ads_imu", "range", "gnss"
+    }  # fmt: skip
     names = {e["name"] for e in d["survey"]}
     assert "a1.gps.vt.langelaan2011" in names
     assert d["camera"]["pixel_sigma"] == 4.54

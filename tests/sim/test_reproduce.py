@@ -10,6 +10,7 @@ import xarray as xr
 from urbannav.cli.main import main
 from urbannav.report import conclusions, tables
 from urbannav.report.paper import reproduce
+from urbannav.report.published import COLUMNS
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -67,35 +68,71 @@ def test_conclusion_checks_can_fail_and_pass():
     assert f.reproduced is True
 
 
+def _fake_run(n=5, runs=2, level=1.0):
+    from urbannav.states import STATE_NAMES
+
+    ds = _fake(level, level * 1.2, n=n).assign_coords(state=list(STATE_NAMES))
+    truth = np.zeros((runs, n, 12))
+    truth[:, :, 2] = 75.0
+    return ds.assign(truth=(("run", "time", "state"), truth))
+
+
+FIGURES = (
+    "fig12_open_space.png",
+    "fig13_open_space_lte.png",
+    "fig14_lte_bounds.png",
+    "fig15_high_canyon.png",
+    "fig16_low_canyon.png",
+    "fig17_sinusoids.png",
+    "figB1_gain_error.png",
+    "fig6_realistic_city.png",
+    "fig10_canyon.png",
+    "fig11_realistic_path.png",
+)
+
+
+def test_outputs_of_a_whole_matrix_tables_figures_report(tmp_path):
+    """Every table, figure and the report from synthetic results of the whole matrix (the
+    engine's part is tests/report/test_report_reproduce.py, at the tiny scale)."""
+    from urbannav.report import paper
+
+    sc = paper.SCALES["quick"]
+    results = {
+        t: {c: _fake_run(level=1.0 + 0.1 * i) for c in paper.COLUMNS}
+        for i, t in enumerate(paper.MATRIX_ROWS)
+    }
+    t = np.arange(5) * 1.0
+    gain = {
+        "time_s": t,
+        "error": {500: np.full(5, 2.0), 1000: np.full(5, 1.5)},
+        "gain_norm": {500: np.full(5, 4.0), 1000: np.full(5, 4.0)},
+        "runs": 8,
+    }
+    paper._write_outputs(sc, tmp_path, results, gain, lambda m: None)
+    names = {p.name for p in tmp_path.iterdir()}
+    for want in (*FIGURES, "table9.csv", "table9.md", "table10.csv", "table10.md", "report.md"):
+        assert want in names, want
+    t9 = (tmp_path / "table9.csv").read_text().splitlines()
+    assert len(t9) == 1 + 2 * 3  # tests 1-2 x three filter columns
+    report = (tmp_path / "report.md").read_text()
+    assert report.count("**Verdict:") == 5
+    assert "| 5 | error falls with N | ENKF (paper variant) | reproduced |" in report
+
+
+@pytest.mark.slow
 def test_smoke_reproduction_writes_everything(tmp_path):
+    """The whole matrix end to end in 2 s of flight (minutes: compiles). Covered without the
+    compiles by test_outputs_of_a_whole_matrix_tables_figures_report and, through the engine,
+    by tests/report/test_report_reproduce.py."""
     out = reproduce(tmp_path / "rep", scale="smoke", log=lambda m: None)
     names = {p.name for p in out.iterdir()}
-    for want in (
-        "table9.csv",
-        "table9.md",
-        "table10.csv",
-        "table10.md",
-        "report.md",
-        "manifest.json",
-        "fig12_open_space.png",
-        "fig13_open_space_lte.png",
-        "fig14_lte_bounds.png",
-        "fig15_high_canyon.png",
-        "fig16_low_canyon.png",
-        "fig17_sinusoids.png",
-        "figB1_gain_error.png",
-        "fig6_realistic_city.png",
-        "fig10_canyon.png",
-        "fig11_realistic_path.png",
-    ):
+    for want in (*FIGURES, "table9.csv", "report.md", "report.html", "manifest.json"):
         assert want in names, want
-    t9 = (out / "table9.csv").read_text().splitlines()
-    assert len(t9) == 1 + 2 * 3  # tests 1-2 x three filter columns
     report = (out / "report.md").read_text()
     assert report.count("**Verdict:") == 5
     man = json.loads((out / "manifest.json").read_text())
     assert man["scale"]["name"] == "smoke" and man["timings_s"]["total_s"] > 0
-    assert len(list((out / "runs").iterdir())) == 6 * 3 + 3
+    assert sorted(p.name for p in (out / "studies").iterdir()) == sorted(COLUMNS)
     # never overwrites earlier results
     from urbannav.errors import InputError
 

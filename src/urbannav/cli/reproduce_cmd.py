@@ -29,22 +29,50 @@ def register(app: typer.Typer) -> None:
         scale: str = typer.Option("quick", "--scale", help="quick (minutes) | paper (Table 7)"),
         out: Path = typer.Option(Path("results/reproduce"), "-o", "--out", help="output folder"),
         overwrite: bool = typer.Option(False, "--overwrite", help="replace an existing folder"),
+        resume: bool = typer.Option(
+            False, "--resume", help="finish an interrupted reproduction (same --scale)"
+        ),
+        workers: int | None = typer.Option(
+            None, "--workers", help="run the matrix on a local Dask cluster of N processes"
+        ),
+        scheduler: str | None = typer.Option(
+            None, "--scheduler", help="run the matrix on an existing Dask cluster: tcp://HOST:PORT"
+        ),
     ) -> None:
-        """Reproduce the paper: Tables 9-10, Figs. 12-17 and B1, and report.md."""
-        from urbannav.report.paper import SCALES
+        """Reproduce the paper: Tables 9-10, Figs. 12-17 and B1, report.md and report.html."""
+        from urbannav.report.paper import check_request
         from urbannav.report.paper import reproduce as _reproduce
-        from urbannav.results.store import check_writable
 
-        if scale not in SCALES:
-            from urbannav.errors import InputError
-
-            raise InputError(f"must be one of {', '.join(SCALES)}", field="--scale", value=scale)
-        check_writable(out, overwrite=overwrite)
+        # every refusal (exit 2, one line) before anything is written or started
+        check_request(
+            out, scale, resume=resume, overwrite=overwrite, workers=workers, scheduler=scheduler
+        )
         _precision_of_shipped_scenarios()
         console = Console(stderr=True, soft_wrap=True)
-        _reproduce(
-            out, scale=scale, overwrite=overwrite, log=lambda m: console.print(m, highlight=False)
-        )
+        from urbannav.cli.progress import task_progress
+        from urbannav.report.paper import open_client
+
+        def log(m: str) -> None:
+            console.print(m, highlight=False)
+
+        # the cluster first: an unreachable scheduler fails (exit 2) before the bar or folder
+        client, closers = open_client(workers, scheduler, log)
+        try:
+            with task_progress(console, f"reproduce ({scale})") as progress:
+                _reproduce(
+                    out,
+                    scale=scale,
+                    overwrite=overwrite,
+                    resume=resume,
+                    workers=workers,
+                    scheduler=scheduler,
+                    client=client,
+                    log=log,
+                    progress=progress,
+                )
+        finally:
+            for c in closers:
+                c.close()
 
     @app.command("bench")
     def bench(
@@ -56,6 +84,9 @@ def register(app: typer.Typer) -> None:
         peer_model: str = typer.Option(
             "numpy", "--peer-model", help="numpy (as the peers' users write it) | jax"
         ),
+        turbulence: bool = typer.Option(
+            False, "--turbulence", help="also the EKF in moderate Dryden turbulence (ratio)"
+        ),
     ) -> None:
         """End-to-end closed-loop throughput (ENKF particle-steps/s, EKF run-steps/s) vs peers."""
         from urbannav.bench import run_bench
@@ -65,7 +96,12 @@ def register(app: typer.Typer) -> None:
 
             raise InputError("must be numpy or jax", field="--peer-model", value=peer_model)
         res = run_bench(
-            particles=particles, steps=steps, reps=reps, peers=not no_peers, peer_model=peer_model
+            particles=particles,
+            steps=steps,
+            reps=reps,
+            peers=not no_peers,
+            peer_model=peer_model,
+            turbulence=turbulence,
         )
         if as_json:
             typer.echo(json.dumps(res, indent=2))
@@ -74,6 +110,13 @@ def register(app: typer.Typer) -> None:
         c.print(f"backend {res['backend']} ({res['device']}), jax {res['jax']}")
         c.print(f"ours ENKF: {res['ours_enkf_particle_steps_per_s']:.3g} particle-steps/s")
         c.print(f"ours EKF:  {res['ours_ekf_run_steps_per_s']:.3g} run-steps/s")
+        if "turbulence_time_ratio" in res:
+            c.print(
+                f"ours EKF, still / moderate turbulence: "
+                f"{res['turbulence_still_run_steps_per_s']:.3g} / "
+                f"{res['turbulence_run_steps_per_s']:.3g} run-steps/s "
+                f"(time x{res['turbulence_time_ratio']:.3f} of still air, alternating pairs)"
+            )
         if "filterpy_particle_steps_per_s" in res:
             c.print(
                 f"FilterPy EnKF: {res['filterpy_particle_steps_per_s']:.3g} particle-steps/s "

@@ -6,14 +6,7 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
+from rich.progress import Progress
 
 from urbannav.config import load_scenario
 
@@ -43,9 +36,14 @@ def register(app: typer.Typer) -> None:
         if seed is not None:
             sets.append(f"montecarlo.seed={seed}")
         s = load_scenario(scenario, sets)
+        from urbannav.errors import InputError as _InputError
         from urbannav.sim.model import check_scenario
 
-        check_scenario(s)  # every input error (a route through a building, ...) before the bar
+        try:  # every input error (a route through a building, ...) before the bar
+            check_scenario(s)
+        except _InputError as err:  # name the scenario file unless the error has its own
+            err.file = err.file or str(scenario)
+            raise
         from urbannav.results.store import check_writable
         from urbannav.sim.api import partial_dir_for
 
@@ -73,17 +71,9 @@ def register(app: typer.Typer) -> None:
             )
             check_partial(pdir, fp)
         console = Console(stderr=True)
-        with Progress(
-            TextColumn("[bold]{task.description}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TextColumn("runs"),
-            TextColumn("{task.fields[rate]}"),
-            TimeElapsedColumn(),
-            TimeRemainingColumn(),
-            console=console,
-            transient=False,
-        ) as prog:
+        from urbannav.cli.progress import columns
+
+        with Progress(*columns("runs"), console=console, transient=False) as prog:
             task = prog.add_task(s.name or scenario.stem, total=s.montecarlo.runs, rate="")
 
             def on_chunk(done: int, total: int) -> None:

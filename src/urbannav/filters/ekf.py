@@ -17,6 +17,20 @@ of the block the measurement refers to (the current state, or a clone)::
     x = x⁻ + K ν,     P = (I − K H_a) P⁻ (I − K H_a)ᵀ + K R Kᵀ   (then symmetrised)
     NIS = νᵀ S⁻¹ ν
 
+With ``R = diag(σ²)`` (a ``sigma (m,)``, every sensor of the engine) the update is done as ``m``
+sequential scalar updates (the default, :func:`sequential_update`), each a Joseph-form update
+with ``H_j`` the ``j``-th row of the (prior-linearised) ``H`` and ``s_j = H_j P H_jᵀ + σ_j²``::
+
+    c = P H_jᵀ,  k = c / s_j,  x ← x + k ν̃_j,  P ← P − k cᵀ − c kᵀ + s_j k kᵀ,
+    ν̃_j = z_j − ẑ_j − H_j (x_b − x⁻_b)   (the innovation of component j after rows 1..j−1)
+
+In exact arithmetic this equals the batch update above: with independent components, Bayes'
+rule factorises over them, and ``Σ_j ν̃_j² / s_j = νᵀ S⁻¹ ν`` (the ``s_j`` and ``ν̃_j`` are the
+``LDLᵀ`` factors of ``S`` and the forward-substituted innovation), so the NIS is the same too.
+It needs no Cholesky factorisation and no small batched matrix products (about 6x cheaper on
+CPU under ``vmap``, ``docs/performance.md``); the batch form (:func:`batch_update`) is kept for a
+full ``R (m, m)`` and as the reference the tests compare with.
+
 The update is masked by ``valid``: when it is False the state comes back unchanged and the
 innovation and NIS are NaN. No Python branching on traced values.
 """
@@ -124,12 +138,15 @@ def update(
     *,
     H=None,
     sigma=None,
+    sequential: bool = True,
 ) -> tuple[EKFState, UpdateInfo]:
     """Joseph-form EKF update with measurement ``z (m,)`` (Eqs. 10-11).
 
     ``idx``: static tuple of measured state indices within a block, or ``H (m, nx)``.
     ``R (m, m)`` or ``sigma (m,)``. ``valid``: traced bool mask. ``slot``: ``None`` (measurement
     of the current state) or the clone slot ``s`` it refers to (int, static or traced).
+    ``sequential`` (static): with a ``sigma (m,)``, do the ``m`` scalar updates of
+    :func:`sequential_update` (default) instead of :func:`batch_update` (equal in exact arithmetic).
     Returns ``(state, UpdateInfo(innovation (m,), nis ()))``.
     """
     idx, H, noise = _split_obs(idx, R, H, sigma)
@@ -142,21 +159,74 @@ def update(
     H = jnp.asarray(H, dtype)
     s0 = jnp.asarray(linalg.block_start(nx, slot), jnp.int32)
     zhat = H @ jax.lax.dynamic_slice(state.x, (s0,), (nx,))
-    return _joseph(state, z, zhat, H, noise, valid, s0)
+    if sequential and jnp.ndim(noise) == 1:
+        return sequential_update(state, z, zhat, H, noise, valid, s0, idx=idx)
+    return batch_update(state, z, zhat, H, noise, valid, s0)
 
 
-def _joseph(state: EKFState, z, zhat, H, noise, valid, s0) -> tuple[EKFState, UpdateInfo]:
+def _mask_inputs(z, zhat, valid, dtype):
+    valid = jnp.asarray(valid, bool)
+    zhat = jnp.asarray(zhat, dtype)
+    # Invalid measurements may carry NaN; replace them so no NaN is ever computed.
+    return jnp.where(valid, jnp.asarray(z, dtype), zhat), zhat, valid
+
+
+def sequential_update(
+    state: EKFState, z, zhat, H, sigma, valid, s0, idx=None
+) -> tuple[EKFState, UpdateInfo]:
+    """The update of Eqs. 10-11 with ``R = diag(sigma²)`` as ``m`` sequential scalar Joseph-form
+    updates (module docstring; equal to :func:`batch_update` in exact arithmetic).
+
+    ``zhat (m,)`` and ``H (m, nx)``: the predicted measurement and its Jacobian with respect to
+    the block starting at row ``s0`` (int or traced), both at the prior mean (the EKF linearises
+    once, so the scalar innovations are ``ν̃_j = z_j − ẑ_j − H_j (x_b − x⁻_b)``). ``idx``: the
+    static selection ``H`` stands for, if it is one (then ``c = P[:, s0 + idx_j]``, no product).
+    Cost ``O(m n²)`` elementwise work, no factorisation. Returns as :func:`batch_update`.
+    """
+    x, P = state.x, state.P
+    dtype = x.dtype
+    nx = block_size(state)
+    n = x.shape[0]
+    z, zhat, valid = _mask_inputs(z, zhat, valid, dtype)
+    sig = jnp.where(valid, jnp.asarray(sigma, dtype), jnp.ones_like(zhat))
+    r = sig * sig
+    H = jnp.asarray(H, dtype)
+    xb0 = jax.lax.dynamic_slice(x, (s0,), (nx,))
+    zero = jnp.int32(0)
+    nis = jnp.zeros((), dtype)
+    for j in range(zhat.shape[0]):
+        if idx is not None:  # selection row: c = P e_col, H_j x_b = x[col]
+            col = s0 + int(idx[j])
+            c = jax.lax.dynamic_slice(P, (zero, col), (n, 1))[:, 0]
+            hc = jax.lax.dynamic_index_in_dim(c, col, keepdims=False)
+            nu_j = z[j] - jax.lax.dynamic_index_in_dim(x, col, keepdims=False)
+        else:
+            h = H[j]
+            c = jax.lax.dynamic_slice(P, (zero, s0), (n, nx)) @ h  # (n,)
+            hc = jax.lax.dynamic_slice(c, (s0,), (nx,)) @ h
+            nu_j = z[j] - zhat[j] - h @ (jax.lax.dynamic_slice(x, (s0,), (nx,)) - xb0)
+        s = hc + r[j]
+        k = c / s
+        x = x + k * nu_j
+        P = P - jnp.outer(k, c) - jnp.outer(c, k) + s * jnp.outer(k, k)
+        nis = nis + nu_j * nu_j / s
+    nu = z - zhat
+    nan = jnp.asarray(jnp.nan, dtype)
+    out = state._replace(
+        x=jnp.where(valid, x, state.x), P=jnp.where(valid, linalg.symmetrise(P), state.P)
+    )
+    return out, UpdateInfo(jnp.where(valid, nu, nan), jnp.where(valid, nis, nan))
+
+
+def batch_update(state: EKFState, z, zhat, H, noise, valid, s0) -> tuple[EKFState, UpdateInfo]:
     """The Joseph-form update of Eqs. 10-11 given the predicted measurement ``zhat (m,)`` and its
-    Jacobian ``H (m, nx)`` with respect to the block that starts at row ``s0``."""
+    Jacobian ``H (m, nx)`` with respect to the block that starts at row ``s0``, all ``m`` rows at
+    once (Cholesky of ``S``); ``noise``: ``sigma (m,)`` or ``R (m, m)``."""
     x, P = state.x, state.P
     dtype = x.dtype
     nx = block_size(state)
     Rm = linalg.noise_cov(jnp.asarray(noise, dtype))
-    valid = jnp.asarray(valid, bool)
-    z = jnp.asarray(z, dtype)
-    zhat = jnp.asarray(zhat, dtype)
-    # Invalid measurements may carry NaN; replace them so no NaN is ever computed.
-    z = jnp.where(valid, z, zhat)
+    z, zhat, valid = _mask_inputs(z, zhat, valid, dtype)
     Rm = jnp.where(valid, Rm, jnp.eye(Rm.shape[0], dtype=dtype))
     nu = z - zhat
     # H_a = [0 .. H .. 0] acts on the block at s0: P H_a^T = P[:, b] H^T.
@@ -177,18 +247,31 @@ def _joseph(state: EKFState, z, zhat, H, noise, valid, s0) -> tuple[EKFState, Up
 
 
 def update_model(
-    state: EKFState, model: MeasModel, z, sigma, valid=True, slot=None, aux=None
+    state: EKFState,
+    model: MeasModel,
+    z,
+    sigma,
+    valid=True,
+    slot=None,
+    aux=None,
+    *,
+    sequential: bool = True,
 ) -> tuple[EKFState, UpdateInfo]:
     """EKF update with a :class:`~urbannav.filters.interface.MeasModel`: the linear selection
     path of :func:`update`, or ``h`` linearised at the block's mean, ``H = jacfwd(h)`` (Eq. 10
-    with ``ν = z − h(x̂_b)``)."""
+    with ``ν = z − h(x̂_b)``). ``sequential``: as in :func:`update`."""
     if model.linear:
-        return update(state, z, model.idx, sigma=sigma, valid=valid, slot=slot)
+        return update(
+            state, z, model.idx, sigma=sigma, valid=valid, slot=slot, sequential=sequential
+        )
     nx = block_size(state)
     s0 = jnp.asarray(linalg.block_start(nx, slot), jnp.int32)
     xb = jax.lax.dynamic_slice(state.x, (s0,), (nx,))
     zhat, H = model.jacobian(xb, aux)
-    return _joseph(state, z, zhat, H.astype(state.x.dtype), sigma, valid, s0)
+    H = H.astype(state.x.dtype)
+    if sequential and jnp.ndim(sigma) == 1:
+        return sequential_update(state, z, zhat, H, sigma, valid, s0)
+    return batch_update(state, z, zhat, H, sigma, valid, s0)
 
 
 def mean_cov(state: EKFState) -> tuple[jnp.ndarray, jnp.ndarray]:
@@ -246,11 +329,15 @@ class Options(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-def build(options: Options | None = None, *, draw_initial: bool = True) -> Estimator:
+def build(
+    options: Options | None = None, *, draw_initial: bool = True, sequential: bool = True
+) -> Estimator:
     """The EKF as an :class:`~urbannav.filters.interface.Estimator`.
 
     ``draw_initial``: draw the initial estimate from ``N(x0, P0)`` as the paper does
-    (Sec. III.E.1); False starts at ``x0`` (for tests against a closed-form Kalman filter)."""
+    (Sec. III.E.1); False starts at ``x0`` (for tests against a closed-form Kalman filter).
+    ``sequential``: scalar sequential updates for diagonal ``R`` (default; False: the batch
+    form, equal in exact arithmetic, see the module docstring)."""
 
     def init_(key, x0, P0, n_slots_=0):
         x0 = jnp.asarray(x0)
@@ -263,7 +350,7 @@ def build(options: Options | None = None, *, draw_initial: bool = True) -> Estim
         return predict(state, u, step_fn, Q)
 
     def update_(state, model, z, sigma, valid=True, slot=None, key=None, aux=None):
-        out, inf = update_model(state, model, z, sigma, valid, slot, aux)
+        out, inf = update_model(state, model, z, sigma, valid, slot, aux, sequential=sequential)
         return out, inf
 
     def mean_std(state):

@@ -467,6 +467,10 @@ class Options(BaseModel):
         return self
 
 
+#: the aircraft's state dimension (Eq. 1); rows beyond it are augmented states (the wind)
+_AIRCRAFT_NX = 12
+
+
 def _diagonal_if_diagonal(Q):
     """``diag(Q) (nx,)`` when ``Q (nx, nx)`` is a concrete diagonal matrix, else ``Q`` itself.
 
@@ -487,7 +491,11 @@ def _diagonal_if_diagonal(Q):
 
 def _gain_mask(localize: tuple[int, ...], model: MeasModel, nx: int, n_rows: int):
     """``(n_rows,)`` 0/1 gain mask: a linear sensor that measures none of ``localize`` may not
-    update those states in any block; None when no mask applies (nonlinear sensors included)."""
+    update those states in any block; None when no mask applies (nonlinear sensors included).
+    States beyond the aircraft's 12 (the horizontal wind of ``[filter] wind = "estimate"``,
+    observable through positions and ground speeds only) are localised with them."""
+    if localize and nx > _AIRCRAFT_NX:
+        localize = tuple(localize) + tuple(range(_AIRCRAFT_NX, nx))
     if not localize or not model.linear or set(localize) & {int(j) for j in model.idx}:
         return None
     mk = np.ones(n_rows)
@@ -578,4 +586,5 @@ def build(
         mean_std=mean_std,
         gain_check=gain_check,
         ensemble_step=True,
+        members=M,
     )

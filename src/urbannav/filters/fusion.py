@@ -55,6 +55,9 @@ class FusedSensor(NamedTuple):
     phase_steps: int = 0
     delay_steps: int = 0
     model: MeasModel | None = None
+    #: clone slots when padded beyond ``max_in_flight`` (a study's shared program; see
+    #: :class:`urbannav.sensors.schedule.Capacity`); None: as the schedule needs
+    slots: int | None = None
 
     @property
     def schedule(self) -> sched.Schedule:
@@ -153,7 +156,8 @@ def make_filter(
 
     Returns a :class:`Filter`: ``init(key, x0 (nx,), P0 (nx, nx)) -> fstate``;
     ``step(fstate, u (nu,), k (int scalar, unbatched), arrivals, key) -> (fstate, FilterInfo)``
-    with ``arrivals`` a tuple (one per sensor) of ``(z (m,), sigma (m,), valid ())``;
+    with ``arrivals`` a tuple (one per sensor) of ``(z (m,), sigma (m,), valid ()[, aux])``
+    (``aux``: the measurement model's pytree for ``h(x, aux)``, e.g. GNSS satellites);
     ``mean(fstate) -> (nx,)``; ``mean_cov(fstate) -> ((nx,), (nx, nx))``.
     """
     sensors = tuple(sensors)
@@ -170,7 +174,14 @@ def make_filter(
         )
     f_step = ensemble_step_fn if (est.ensemble_step and ensemble_step_fn) else step_fn
     use_clone = mode == "clone"
-    per = [sched.max_in_flight(s.schedule) if use_clone else 0 for s in sensors]
+    per = []
+    for s in sensors:
+        need = sched.max_in_flight(s.schedule) if use_clone else 0
+        if use_clone and s.slots is not None:
+            if s.slots < need:
+                raise ValueError(f"sensor {s.name}: {s.slots} clone slots, needs {need}")
+            need = int(s.slots)
+        per.append(need)
     offsets = []
     total = 0
     for c in per:
@@ -182,33 +193,48 @@ def make_filter(
         x0 = jnp.asarray(x0)
         return est.init(key, x0, jnp.asarray(P0, x0.dtype), total)
 
-    def step(fstate, u, k, arrivals, key):
+    def step(fstate, u, k, arrivals, key, schedules=None):
+        """``schedules``: per sensor, the :class:`~urbannav.sensors.schedule.Schedule` as
+        (traced) values, when a study varies them in one program; default the static ones."""
         if len(arrivals) != len(sensors):
             raise ValueError(f"expected {len(sensors)} arrivals, got {len(arrivals)}")
+        if schedules is None:
+            schedules = tuple(s.schedule for s in sensors)
         keys = jax.random.split(key, 1 + len(sensors))
         fstate = est.predict(fstate, u, f_step, Q, keys[0])
         dtype = est.mean_std(fstate)[0].dtype
         nan = jnp.asarray(jnp.nan, dtype)
         nis_all, gerr_all, gnorm_all = [], [], []
-        for i, s in enumerate(sensors):
+        for i in range(len(sensors)):
             z, sigma, valid = arrivals[i][:3]
+            # the measurement model's per-acquisition pytree (GNSS), () -> None for the rest
+            aux = arrivals[i][3] if len(arrivals[i]) > 3 else ()
+            aux = None if aux == () else aux
             c = per[i]
-            schedule = s.schedule
+            schedule = schedules[i]
             if c > 0:
                 k_acq = k - schedule.delay_steps
                 slot = offsets[i] + sched.slot_of(schedule, k_acq, c)
             else:
                 slot = None
 
-            def fuse(fs, z=z, sigma=sigma, valid=valid, kk=keys[1 + i], slot=slot, mm=models[i]):
+            def fuse(
+                fs, z=z, sigma=sigma, valid=valid, kk=keys[1 + i], slot=slot, mm=models[i], aux=aux
+            ):
                 if slot is not None:  # a slot never filled (acquired before the start) is skipped
                     valid = jnp.logical_and(valid, est.occupied(fs)[slot])
-                out, inf = est.update(fs, mm, z, sigma, valid, slot, kk)
+                if aux is None:
+                    out, inf = est.update(fs, mm, z, sigma, valid, slot, kk)
+                else:
+                    out, inf = est.update(fs, mm, z, sigma, valid, slot, kk, aux)
                 if slot is not None:
                     out = est.release(out, slot)
                 gains = ()
                 if record_gain:
-                    ge, gn = est.gain_check(fs, mm, sigma, slot, inf)
+                    if aux is None:
+                        ge, gn = est.gain_check(fs, mm, sigma, slot, inf)
+                    else:
+                        ge, gn = est.gain_check(fs, mm, sigma, slot, inf, aux)
                     gains = (jnp.where(valid, ge, nan), jnp.where(valid, gn, nan))
                 return out, (inf.nis.astype(dtype), *gains)
 

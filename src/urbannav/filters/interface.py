@@ -30,7 +30,8 @@ Sec. III.E; Roumeliotis & Burdick 2002). Slot ``s`` refers to rows ``nx (1 + s) 
 Optional: ``gain_check(state_before, model, sigma, slot, info) -> (err, norm)`` for Appendix B
 (the ensemble's gain against the closed-form one); ``ensemble_step`` (static bool): the process
 model is applied to many states at once, so the engine hands it the unrolled RK4 that XLA fuses
-across members.
+across members; ``members`` (static int): the ensemble size of an ensemble estimator, 0 for one
+that carries a mean and covariance (``urbannav bench`` counts particle-steps with it).
 """
 
 from __future__ import annotations
@@ -111,3 +112,6 @@ class Estimator(NamedTuple):
     mean_std: Callable[..., Any]
     gain_check: Callable[..., Any] | None = None
     ensemble_step: bool = False
+    #: ensemble size ``M`` of an ensemble estimator (a "particle-step" is one member's step);
+    #: 0 for an estimator that carries a mean and a covariance (EKF, UKF)
+    members: int = 0

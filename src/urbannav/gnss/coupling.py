@@ -23,7 +23,7 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from urbannav.gnss.receiver import Fix
+from urbannav.gnss.receiver import Fix, reduced_range
 from urbannav.states import XE, XN, H
 
 POS_IDX = (XN, XE, H)
@@ -73,3 +73,12 @@ def tight_h(x, aux: TightAux):
     p = x[jnp.asarray(POS_IDX)]
     r = jnp.linalg.norm(aux.sat_m - p[None, :], axis=-1)
     return aux.L_inv @ jnp.where(aux.rows, r - r[aux.ref], 0.0)
+
+
+def tight_h_reduced(x, aux: TightAux):
+    """:func:`tight_h` for reduced pseudoranges (``rho_i - |s_i|``, the sensor's, float32-safe):
+    ``L^-1 (d_i - d_r)`` with ``d_i = |s_i - p| - |s_i|`` (:func:`~urbannav.gnss.receiver.reduced_range`);
+    the constant ``|s_i| - |s_r|`` is in neither ``z`` nor ``h``, so the update is the same."""
+    p = x[jnp.asarray(POS_IDX)]
+    d = reduced_range(aux.sat_m, p)
+    return aux.L_inv @ jnp.where(aux.rows, d - d[aux.ref], 0.0)

@@ -64,12 +64,13 @@ def orbit_set(alm: Almanac, epoch_gps_s: float, *, dtype=jnp.float64, file: str 
     m = _wrap(alm.m0_rad + n * tk)
     node = _wrap(alm.omega0_rad + (alm.omegadot_radps - OMEGA_E_RADPS) * tk
                  - OMEGA_E_RADPS * alm.toa_s)  # fmt: skip
-    f = lambda x: jnp.asarray(x, dtype)  # noqa: E731
+    # dtype None: NumPy float64 (set-up tables that the engine casts to its own dtype)
+    f = (lambda x: np.asarray(x, float)) if dtype is None else (lambda x: jnp.asarray(x, dtype))
     return OrbitSet(
         a_m=f(a), e=f(alm.e), i_rad=f(alm.i0_rad), argp_rad=f(alm.argp_rad), n_radps=f(n),
         m_ref_rad=f(m), node_ref_rad=f(node),
         node_rate_radps=f(alm.omegadot_radps - OMEGA_E_RADPS),
-        healthy=jnp.asarray(alm.health == 0),
+        healthy=np.asarray(alm.health == 0) if dtype is None else jnp.asarray(alm.health == 0),
     )  # fmt: skip
 
 

@@ -53,6 +53,17 @@ def geometric_range_m(sat, pos):
     return jnp.linalg.norm(sat - pos[..., None, :], axis=-1)
 
 
+def reduced_range(sat, pos):
+    """``|s_i - p| - |s_i|`` (..., ns): the range minus the satellite's range from the origin,
+    evaluated as ``(|p|^2 - 2 s_i . p) / (|s_i - p| + |s_i|)`` so that it keeps its precision
+    in float32 (the ranges themselves, ~2e7 m, have a float32 spacing of 2 m). Pseudoranges
+    reduced the same way, ``y_i = rho_i - |s_i|``, give the same fix and covariance as the
+    full ones (the reduction is a known constant per satellite)."""
+    p = pos[..., None, :]
+    num = jnp.sum(p * p, axis=-1) - 2.0 * jnp.sum(sat * p, axis=-1)
+    return num / (jnp.linalg.norm(sat - p, axis=-1) + jnp.linalg.norm(sat, axis=-1))
+
+
 def pseudoranges(key, sat, pos, clock_m, sigma_m, excess_m=None):
     """Simulated pseudoranges ``(ns,)``: range + clock + NLOS excess + N(0, sigma^2)."""
     rho = geometric_range_m(sat, pos) + clock_m
@@ -117,17 +128,20 @@ class Fix(NamedTuple):
         return jnp.sqrt(self.cov[..., 0, 0] + self.cov[..., 1, 1])
 
 
-def wls_fix(sat, rho, sigma_m, mask, x0=None, n_iter: int = 6) -> Fix:
+def wls_fix(sat, rho, sigma_m, mask, x0=None, n_iter: int = 6, reduced: bool = False) -> Fix:
     """Weighted least-squares position and clock from ``sat (ns, 3)``, ``rho (ns,)``,
     ``sigma_m (ns,)``, ``mask (ns,)`` bool (module doc); ``x0 (4,)`` the start
-    ``[x_N, x_E, h, clock]`` (default zeros). One fix: ``vmap`` for batches."""
+    ``[x_N, x_E, h, clock]`` (default zeros). ``reduced``: ``rho`` are reduced pseudoranges
+    ``rho_i - |s_i|`` (:func:`reduced_range`; float32-safe, what the sensor uses); residuals
+    in ``resid_m`` are then reduced ones too. One fix: ``vmap`` for batches."""
+    rng = reduced_range if reduced else geometric_range_m
     dtype = jnp.result_type(sat.dtype, rho.dtype, jnp.float32)
     w = jnp.where(mask, 1.0 / jnp.asarray(sigma_m, dtype) ** 2, 0.0)
     x = jnp.zeros(4, dtype) if x0 is None else jnp.asarray(x0, dtype)
 
     def step(x, _):
         G = geometry_matrix(sat, x[:3])
-        r = rho - (geometric_range_m(sat, x[:3]) + x[3])
+        r = rho - (rng(sat, x[:3]) + x[3])
         r = jnp.where(mask, r, 0.0)
         M, _, _ = _normal(G, w)
         dx = jnp.linalg.solve(M, G.T @ (w * r))
@@ -137,7 +151,7 @@ def wls_fix(sat, rho, sigma_m, mask, x0=None, n_iter: int = 6) -> Fix:
     G = geometry_matrix(sat, x[:3])
     M, valid, n_used = _normal(G, w)
     cov = jnp.linalg.inv(M)
-    resid = jnp.where(mask, rho - (geometric_range_m(sat, x[:3]) + x[3]), 0.0)
+    resid = jnp.where(mask, rho - (rng(sat, x[:3]) + x[3]), 0.0)
     return Fix(x[:3], x[3], cov, dop(G, mask), n_used, valid, resid)
 
 

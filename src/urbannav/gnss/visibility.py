@@ -94,14 +94,16 @@ def scene_from_city(city, dtype=jnp.float64) -> Scene:
     r = np.asarray(city.antenna_radius_m, float)[:, None]
     alo = np.concatenate([xy - r, np.asarray(city.antenna_base_m, float)[:, None]], -1)
     ahi = np.concatenate([xy + r, np.asarray(city.antenna_top_m, float)[:, None]], -1)
-    f = lambda x: jnp.asarray(x, dtype)  # noqa: E731
+    # dtype None: NumPy float64 (set-up tables that the engine casts to its own dtype)
+    f = (lambda x: np.asarray(x, float)) if dtype is None else (lambda x: jnp.asarray(x, dtype))
+    b = np.asarray if dtype is None else jnp.asarray
     return Scene(
         wall_a=f(a), wall_e=f(e), wall_n=f(n), wall_len2=f(len2),
-        wall_top=f(city.wall_top_m), wall_mask=jnp.asarray(mask), wall_bldg=jnp.asarray(wb),
+        wall_top=f(city.wall_top_m), wall_mask=b(mask), wall_bldg=b(wb),
         bldg_top=f(city.bldg_height_m),
         bridge_c=f(0.5 * (b0 + b1)), bridge_t=f(t), bridge_n=f(nn), bridge_lo=f(blo),
-        bridge_hi=f(bhi), bridge_mask=jnp.asarray(np.asarray(city.bridge_mask, bool)),
-        ant_lo=f(alo), ant_hi=f(ahi), ant_mask=jnp.asarray(np.asarray(city.antenna_mask, bool)),
+        bridge_hi=f(bhi), bridge_mask=b(np.asarray(city.bridge_mask, bool)),
+        ant_lo=f(alo), ant_hi=f(ahi), ant_mask=b(np.asarray(city.antenna_mask, bool)),
     )  # fmt: skip
 
 

@@ -1,43 +1,93 @@
-"""``urbannav reproduce``: the paper's Secs. IV-V and Appendix B, end to end.
+"""``urbannav reproduce``: the paper's Secs. IV-V and Appendix B, end to end, on the sweeps engine.
 
-Runs the Table 3 matrix (tests 1-6) with the three filter columns of Tables 9-10 (EKF without
-delay, EKF with delay compensation, ENKF with delay compensation), a constant-altitude reference
-for Fig. 17 and the Appendix B gain study, then writes into the output folder:
+The Table 3 matrix (tests 1-6 and the constant-altitude reference of Fig. 17) is expressed as one
+study per filter column (:func:`matrix_studies`: the axis ``test`` swaps the base scenario), run
+by :func:`urbannav.sweeps.sweep` in this process, on a local Dask cluster (``workers``) or on an
+existing one (``scheduler``): one store format, one task log, one resume. The Appendix B gain
+study runs in this process beside it. Into the output folder it writes:
 
-- ``table9.csv/.md``, ``table10.csv/.md``: RMS x_N and x_E at t = 20 s beside the paper's values;
+- ``studies/<column>/``: each column's sweep folder (``result.zarr``, ``tasks.jsonl``, manifest);
+- ``inputs/constant75.toml``: the reference scenario (test 5's city at a constant 75 m);
+- ``table9.csv/.md``, ``table10.csv/.md``: RMS x_N and x_E at t = 20 s beside the paper's values
+  (at paper scale also the bracket columns: exact-R, localised, both, UKF);
 - ``fig12_open_space.png`` ... ``fig17_sinusoids.png``, ``figB1_gain_error.png`` and the
   environments ``fig6_realistic_city.png``, ``fig10_canyon.png``, ``fig11_realistic_path.png``;
-- ``report.md``: each of the paper's conclusions checked against our numbers;
-- ``runs/<test>_<column>/``: every study's full result (Zarr + manifest);
-- ``manifest.json``: scale, timings, provenance.
+- ``appendix_b.npz``; ``report.md`` and ``report.html`` (self-contained): each conclusion split
+  into checks with verdicts; the ENKF collapse quantified;
+- ``manifest.json``: scale, completeness, timings, provenance.
 
-Scales: ``quick`` (the default; minutes on a laptop) and ``paper`` (Table 7: 500 runs, 1000
-members; Appendix B: 100 runs, N in {500, 1000, 5000, 10000}).
+Scales: ``quick`` (the default: the paper's 1000 members and Appendix B over the full 20 s, with
+fewer runs) and ``paper`` (Table 7: 500 runs, 1000 members; Appendix B: 100 runs, N in {500,
+1000, 5000, 10000}). ``--resume`` finishes an interrupted reproduction of the same scale.
 """
 
 from __future__ import annotations
 
 import json
 import shutil
+import threading
 import time
 import uuid
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 import xarray as xr
 
-from urbannav.config import Scenario, load_scenario
+from urbannav.config import Scenario, dump_scenario, load_scenario, scenario_from_dict
 from urbannav.errors import InputError
-from urbannav.report import conclusions, figures, tables
-from urbannav.report.published import COLUMNS, TABLE_OF_TEST
-from urbannav.results.store import check_writable, move_into_place, provenance
-from urbannav.sim.api import run_study
-from urbannav.sim.model import build_model
-from urbannav.sim.runners import RunnerCache, pad_cities
+from urbannav.report import collapse, conclusions, figures, tables
+from urbannav.report.published import COLUMN_TITLES, COLUMNS, TABLE_OF_TEST
+from urbannav.results.store import provenance
 
 TESTS = tuple(f"test{i}" for i in range(1, 7))
+#: the matrix's rows: Table 3's tests and Fig. 17's constant-altitude reference
+MATRIX_ROWS = (*TESTS, "constant75")
+
+
+class ColumnSpec(NamedTuple):
+    """A filter column: the fields it sets, and whether it is an ensemble (ENKF run count)."""
+
+    sets: tuple[str, ...]
+    ensemble: bool
+
+
+#: The paper's three columns (Tables 9-10) and, at paper scale, the brackets beside its ENKF.
+COLUMN_SPECS: dict[str, ColumnSpec] = {
+    "ekf_no_delay": ColumnSpec(("filter.kind=ekf", "filter.delay_compensation=false"), False),
+    "ekf_delay": ColumnSpec(("filter.kind=ekf", "filter.delay_compensation=true"), False),
+    "enkf_delay": ColumnSpec(
+        ("filter.kind=enkf", "filter.delay_compensation=true", "filter.enkf_variant=paper"), True
+    ),
+    "enkf_exact_r": ColumnSpec(
+        ("filter.kind=enkf", "filter.delay_compensation=true", "filter.enkf_variant=exact-r"),
+        True,
+    ),
+    "enkf_localized": ColumnSpec(
+        (
+            "filter.kind=enkf",
+            "filter.delay_compensation=true",
+            "filter.enkf_variant=paper",
+            "filter.localization=position",
+        ),
+        True,
+    ),
+    "enkf_exact_r_localized": ColumnSpec(
+        (
+            "filter.kind=enkf",
+            "filter.delay_compensation=true",
+            "filter.enkf_variant=exact-r",
+            "filter.localization=position",
+        ),
+        True,
+    ),
+    "ukf_delay": ColumnSpec(("filter.kind=ukf", "filter.delay_compensation=true"), False),
+}
+BRACKETS = ("enkf_exact_r", "enkf_localized", "enkf_exact_r_localized", "ukf_delay")
+#: the bracket columns run only for the tests of Tables 9-10
+BRACKET_ROWS = ("test1", "test2", "test3", "test4")
 
 
 class Scale(NamedTuple):
@@ -51,17 +101,49 @@ class Scale(NamedTuple):
     gain_particles: tuple[int, ...]
     gain_duration_s: float
     duration_s: float = 20.0  #: flight time of the matrix (Table 7: 20 s)
-    #: studies of different structure run side by side (one compiles while another runs);
+    #: column studies run side by side in this process (one compiles while another runs);
     #: 1 at paper scale so that each study's wall time is its own
     threads: int = 1
+    brackets: bool = False  #: also the bracket columns (exact-R, localised, both, UKF)
+    chunk_runs: int = 64  #: runs per task (the unit of work and of resume)
+    rows: tuple[str, ...] = MATRIX_ROWS  #: the matrix rows run (all but in tests)
+    #: only the EKF (delay) column flies tests 5, 6 and the reference (all that Fig. 17 and
+    #: Sec. V.C use); the other columns fly the rows of Tables 9-10 (tests 1-4)
+    table_rows_only: bool = False
+    #: the paper's columns run (all but in tests)
+    paper_columns: tuple[str, ...] = tuple(COLUMNS)
 
 
 SCALES = {
-    "quick": Scale("quick", 16, 8, 200, 8, (300, 3000), 3.0, threads=2),
-    "paper": Scale("paper", 500, 500, 1000, 100, (500, 1000, 5000, 10000), 20.0),
+    #: the paper's 1000 members and Appendix B's full 20 s, with fewer runs
+    "quick": Scale(
+        "quick", 16, 8, 1000, 8, (500, 1000), 20.0, threads=2, chunk_runs=8, table_rows_only=True
+    ),
+    "paper": Scale(
+        "paper", 500, 500, 1000, 100, (500, 1000, 5000, 10000), 20.0, brackets=True, chunk_runs=64
+    ),
     #: the whole pipeline in seconds of flight, for tests (not a reproduction)
-    "smoke": Scale("smoke", 8, 8, 20, 8, (20, 40), 0.5, duration_s=2.0, threads=2),
+    "smoke": Scale("smoke", 8, 8, 20, 8, (20, 40), 0.5, duration_s=2.0, threads=2, chunk_runs=8),
+    #: the pipeline in half a second of flight of test 1 only, no Appendix B: for tests of the
+    #: execution path (executors, resume, report.html), not a reproduction
+    "tiny": Scale(
+        "tiny",
+        16,
+        8,
+        10,
+        0,
+        (),
+        0.0,
+        duration_s=0.5,
+        threads=2,
+        chunk_runs=8,
+        rows=("test1",),
+        paper_columns=("ekf_delay", "enkf_delay"),
+    ),
 }
+
+MANIFEST = "manifest.json"
+KIND = "urbannav.reproduce"
 
 
 def scenario_dir() -> Path:
@@ -77,30 +159,420 @@ def scenario_dir() -> Path:
     raise InputError("cannot find the shipped scenarios/paper folder", field="reproduce")
 
 
+def columns_of(sc: Scale) -> tuple[str, ...]:
+    """The filter columns of ``sc``: the paper's, then the brackets (paper scale)."""
+    return tuple(sc.paper_columns) + (BRACKETS if sc.brackets else ())
+
+
+def _runs(col: str, sc: Scale) -> int:
+    return sc.enkf_runs if COLUMN_SPECS[col].ensemble else sc.ekf_runs
+
+
+def _common_sets(col: str, sc: Scale) -> list[str]:
+    return [
+        *COLUMN_SPECS[col].sets,
+        f"filter.particles={sc.particles}",
+        f"montecarlo.duration_s={sc.duration_s}",
+    ]
+
+
 def column_scenario(path: Path, column: str, scale: Scale) -> Scenario:
-    """The scenario of one Table 9/10 column: filter kind and delay handling, runs, members."""
-    kind, delay = COLUMNS[column]
-    runs = scale.enkf_runs if kind == "enkf" else scale.ekf_runs
+    """The scenario of one Table 9/10 column at ``scale``: filter, runs, members, duration (what
+    a point of :func:`matrix_studies` resolves to)."""
+    runs = _runs(column, scale)
     sets = [
-        f"filter.kind={kind}",
-        f"filter.delay_compensation={'true' if delay else 'false'}",
+        *_common_sets(column, scale),
         f"montecarlo.runs={runs}",
-        f"filter.particles={scale.particles}",
-        f"montecarlo.chunk_runs={max(8, min(64, runs))}",
-        f"montecarlo.duration_s={scale.duration_s}",
+        f"montecarlo.chunk_runs={min(scale.chunk_runs, runs)}",
     ]
     return load_scenario(path, sets)
 
 
-def _constant_reference(path: Path, column: str, scale: Scale) -> Scenario:
-    """Fig. 17's reference: the realistic city at a constant 75 m (test 5 with a centreline)."""
-    s = column_scenario(path, column, scale)
+def constant_reference(test5: Path) -> Scenario:
+    """Fig. 17's reference: test 5's realistic city at a constant 75 m (centreline)."""
+    s = load_scenario(test5)
     data = s.model_dump(mode="json", exclude_none=True)
     data["guidance"]["profile"] = "centreline"
     data["name"] = "constant75"
-    from urbannav.config import scenario_from_dict
-
     return scenario_from_dict(data)
+
+
+def write_inputs(out: Path) -> dict[str, Path]:
+    """The scenario file of each matrix row: the shipped tests, and ``inputs/constant75.toml``
+    (written into ``out``)."""
+    sdir = scenario_dir()
+    files = {t: sdir / f"{t}.toml" for t in TESTS}
+    (out / "inputs").mkdir(exist_ok=True)
+    c75 = out / "inputs" / "constant75.toml"
+    text = dump_scenario(constant_reference(files["test5"]))
+    if not c75.exists() or c75.read_text() != text:
+        c75.write_text(text)
+    files["constant75"] = c75
+    return files
+
+
+def matrix_studies(sc: Scale, inputs: dict[str, Path]) -> dict[str, dict[str, Any]]:
+    """One study (a :mod:`urbannav.sweeps` mapping) per filter column; its axis ``test`` swaps
+    the base scenario over the matrix rows (Table 3's tests 1-6, the constant-altitude
+    reference; the bracket columns: tests 1-4)."""
+    studies = {}
+    for col in columns_of(sc):
+        short = col in BRACKETS or (sc.table_rows_only and col != "ekf_delay")
+        rows = [r for r in (BRACKET_ROWS if short else MATRIX_ROWS) if r in sc.rows]
+        if not rows:
+            continue
+        runs = _runs(col, sc)
+        studies[col] = {
+            "name": f"reproduce_{sc.name}_{col}",
+            "description": f"{COLUMN_TITLES[col]}, {sc.name} scale",
+            "base": str(inputs[rows[0]]),
+            "runs": runs,
+            "chunk_runs": min(sc.chunk_runs, runs),
+            "set": _common_sets(col, sc),
+            "axes": [
+                {
+                    "name": "test",
+                    "path": "base",
+                    "values": [str(inputs[r]) for r in rows],
+                    "labels": list(rows),
+                }
+            ],
+        }
+    return studies
+
+
+def city_padding(study) -> dict[int, dict[str, list[int]]]:
+    """Point -> city array shapes: the points whose sensor suites agree get their cities padded
+    to common shapes, so that they share one compiled closed loop per column (tests 3, 5, 6
+    and the reference), as before the sweeps engine. Masked padding: results unchanged."""
+    from urbannav.sim.model import build_city, build_suite
+    from urbannav.sim.runners import city_shapes
+
+    groups: dict[str, list[int]] = {}
+    for pi, p in enumerate(study.points):
+        suite = build_suite(p.scenario)
+        key = repr([(i.name, tuple(i.idx)) for i in suite])
+        groups.setdefault(key, []).append(pi)
+    pad: dict[int, dict[str, list[int]]] = {}
+    for members in groups.values():
+        if len(members) < 2:
+            continue
+        shapes = [
+            city_shapes(build_city(study.points[pi].scenario, study.points[pi].base_dir))
+            for pi in members
+        ]
+        target = {}
+        for name in shapes[0]:
+            dims = [s[name] for s in shapes]
+            if len({len(d) for d in dims}) == 1:
+                target[name] = [max(d[i] for d in dims) for i in range(len(dims[0]))]
+        for pi in members:
+            pad[pi] = target
+    return pad
+
+
+# --------------------------------------------------------------------------- the folder
+def check_request(
+    out_dir: str | Path,
+    scale: str,
+    *,
+    resume: bool = False,
+    overwrite: bool = False,
+    workers: int | None = None,
+    scheduler: str | None = None,
+) -> Path:
+    """Refuse bad requests before anything is written (exit 2, one line): unknown scale, workers
+    < 1, both workers and a scheduler, an existing folder without ``resume``/``overwrite``, a
+    resume of another scale or of a folder that is not a reproduction."""
+    if scale not in SCALES:
+        raise InputError(f"must be one of {', '.join(SCALES)}", field="--scale", value=scale)
+    if workers is not None and workers < 1:
+        raise InputError("must be at least 1", field="--workers", value=workers)
+    if workers is not None and scheduler is not None:
+        raise InputError(
+            "give --workers or --scheduler, not both", field="--workers", value=workers
+        )
+    if resume and overwrite:
+        raise InputError("give --resume or --overwrite, not both", field="--resume", value=True)
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError("output path exists and is not a folder", field="-o", value=str(out))
+    if out.exists() and not (resume or overwrite):
+        raise InputError(
+            "output folder exists; pass --resume to finish it or --overwrite to replace it",
+            field="-o",
+            value=str(out),
+        )
+    if out.exists() and resume:
+        try:
+            man = json.loads((out / MANIFEST).read_text())
+        except (OSError, ValueError):
+            man = {}
+        if not isinstance(man, dict) or man.get("kind") != KIND:
+            raise InputError(
+                "not a reproduction folder (no reproduction manifest.json)",
+                field="--resume",
+                value=str(out),
+            )
+        have = man.get("scale", {}).get("name")
+        if have != scale:
+            raise InputError(
+                f"the reproduction here is at scale {have!r}, not {scale!r}; "
+                "pass that --scale, or --overwrite",
+                field="--resume",
+                value=str(out),
+            )
+        if man.get("scale") != _scale_json(SCALES[scale]):
+            raise InputError(
+                f"the reproduction here was made with other {scale!r} sizes (another version); "
+                "pass --overwrite",
+                field="--resume",
+                value=str(out),
+            )
+    return out
+
+
+def _scale_json(sc: Scale) -> dict[str, Any]:
+    return json.loads(json.dumps(sc._asdict()))
+
+
+def _write_manifest(out: Path, man: dict[str, Any]) -> None:
+    tmp = out / (MANIFEST + ".tmp")
+    tmp.write_text(json.dumps(man, indent=2, default=str))
+    tmp.replace(out / MANIFEST)
+
+
+def reproduce(
+    out_dir: str | Path,
+    *,
+    scale: str = "quick",
+    overwrite: bool = False,
+    resume: bool = False,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    client: Any = None,
+    log: Callable[[str], None] = print,
+    progress: Callable[[int, int], None] | None = None,
+) -> Path:
+    """Run the reproduction at ``scale`` into ``out_dir``.
+
+    Executor of the matrix: ``client`` (a ``distributed.Client``), ``scheduler``
+    (``tcp://HOST:PORT``), ``workers`` (a local Dask cluster) or this process. ``resume``
+    finishes an interrupted reproduction of the same scale (tasks already in a column's task
+    log and a saved Appendix B are kept); ``overwrite`` replaces an existing folder (kept until
+    the new one is complete). ``progress(done, total)``: tasks of the whole matrix."""
+    out = check_request(
+        out_dir, scale, resume=resume, overwrite=overwrite, workers=workers, scheduler=scheduler
+    )
+    sc = SCALES[scale]
+    closers: list = []
+    if client is None:  # connect before anything is written (an unreachable one: exit 2)
+        client, closers = open_client(workers, scheduler, log)
+    try:
+        return _reproduce(out, sc, overwrite, client, workers, log, progress)
+    finally:
+        for c in closers:
+            c.close()
+
+
+def _reproduce(out: Path, sc: Scale, overwrite: bool, client, workers, log, progress) -> Path:
+    stash = None
+    if out.exists() and overwrite:
+        stash = out.parent / f".{out.name}.old-{uuid.uuid4().hex[:8]}"
+        out.rename(stash)
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    prov = provenance()  # the code that runs: taken now, not hours later at the end
+    man = {"kind": KIND, "scale": _scale_json(sc), "complete": False, **prov}
+    old = {}
+    if (out / MANIFEST).exists():
+        old = json.loads((out / MANIFEST).read_text())
+    man["timings_s"] = old.get("timings_s", {})  # a resume adds to the interrupted run's
+    _write_manifest(out, man)
+    timings: dict[str, float] = man["timings_s"]
+    lock = threading.Lock()
+
+    def save_timing(name: str, seconds: float) -> None:
+        with lock:  # kept as they come: an interrupted run keeps what it spent
+            timings[name] = timings.get(name, 0.0) + seconds
+            _write_manifest(out, man)
+
+    results, gain = _run_all(sc, out, save_timing, log, progress, client)
+    t0 = time.perf_counter()
+    _write_outputs(sc, out, results, gain, log)
+    if client is not None and not workers:
+        man["executor"] = "dask scheduler"
+    else:
+        man["executor"] = f"dask local cluster ({workers} workers)" if workers else "in-process"
+    from urbannav.report import html
+
+    timings["report_s"] = time.perf_counter() - t0
+    timings["wall_this_invocation_s"] = time.perf_counter() - t_start
+    timings["total_s"] = timings.get("total_s", 0.0) + timings["wall_this_invocation_s"]
+    html.write_report(out, sc, results, man, _findings(results, gain), collapse_rows(sc))
+    man["complete"] = True
+    _write_manifest(out, man)
+    if stash is not None:
+        shutil.rmtree(stash, ignore_errors=True)
+    log(f"reproduction ({sc.name}) written to {out} in {timings['wall_this_invocation_s']:.0f} s")
+    return out
+
+
+def open_client(workers: int | None, scheduler: str | None, log) -> tuple[Any, list]:
+    """A Dask client for ``scheduler`` or a local cluster of ``workers`` (None: in-process),
+    and what to close afterwards. An unreachable scheduler is an InputError (exit 2)."""
+    if scheduler is not None:
+        from distributed import Client
+
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError) as ex:
+            raise InputError(
+                f"cannot reach the scheduler: {ex}", field="--scheduler", value=scheduler
+            ) from None
+        return client, [client]
+    if workers is not None:
+        from distributed import Client
+
+        from urbannav.sweeps.execute import local_cluster
+
+        cluster = local_cluster(workers)
+        client = Client(cluster)
+        log(f"dask scheduler {client.scheduler.address}; dashboard {client.dashboard_link}")
+        return client, [client, cluster]
+    return None, []
+
+
+def _run_all(sc: Scale, out: Path, save_timing, log, progress, client):
+    from urbannav.sweeps.execute import sweep
+    from urbannav.sweeps.study import study_from_dict
+    from urbannav.sweeps.tasks import TaskCache
+
+    inputs = write_inputs(out)
+    specs = matrix_studies(sc, inputs)
+    studies = {c: study_from_dict(d, file=f"{c}.toml", base_dir=out) for c, d in specs.items()}
+    totals = {c: len(st.points) * -(-st.runs // st.chunk_runs) for c, st in studies.items()}
+    done = dict.fromkeys(studies, 0)
+    total = sum(totals.values())
+
+    def progress_of(col):
+        def cb(n: int, _total: int) -> None:
+            done[col] = n
+            if progress is not None:
+                progress(sum(done.values()), total)
+
+        return cb
+
+    cache = TaskCache()  # in-process: one per process, shared by the column studies
+
+    def run_column(col: str) -> xr.Dataset:
+        st = studies[col]
+        t0 = time.perf_counter()
+        ds = sweep(
+            st,
+            out_dir=out / "studies" / col,
+            client=client,
+            resume=(out / "studies" / col).exists(),
+            progress=progress_of(col),
+            cache=cache,
+            pad=city_padding(st),
+        )
+        failed = json.loads(ds.attrs.get("failed_tasks", "[]"))
+        if failed:
+            raise RuntimeError(
+                f"{len(failed)} task(s) of column {col} failed (see "
+                f"{out / 'studies' / col / 'errors.log'}; --resume reruns them)"
+            )
+        save_timing(f"column_{col}_s", time.perf_counter() - t0)
+        for t in ds.test.values:
+            xn, xe = (float(ds.rms_final.sel(test=t, state=s)) for s in ("x_N", "x_E"))
+            log(f"{t} {col}: RMS x_N {xn:.2f} m, x_E {xe:.2f} m")
+        return ds
+
+    def run_gain() -> dict:
+        return _gain(sc, out, save_timing, log)
+
+    # with a cluster, one thread submits the column studies in turn while another runs
+    # Appendix B here
+    threads = sc.threads if client is None else 2
+    with ThreadPoolExecutor(max_workers=max(1, threads)) as pool:
+        gain_future = pool.submit(run_gain)
+        futures = {c: pool.submit(run_column, c) for c in studies}
+        col_ds = {c: f.result() for c, f in futures.items()}
+        gain = gain_future.result()
+    results: dict[str, dict[str, xr.Dataset]] = {}
+    for col, ds in col_ds.items():
+        parts = COLUMN_SPECS[col]
+        for t in ds.test.values:
+            one = ds.sel(test=t).drop_vars("test")
+            one.attrs = dict(ds.attrs)
+            one.attrs["particles"] = sc.particles if parts.ensemble else 0
+            results.setdefault(str(t), {})[col] = one
+    return results, gain
+
+
+def _gain(sc: Scale, out: Path, save_timing, log) -> dict:
+    """Appendix B in this process; saved as ``appendix_b.npz`` (kept by ``--resume``)."""
+    from urbannav.sim.gain_study import gain_study
+
+    if not sc.gain_particles:
+        return {"time_s": np.zeros(0), "error": {}, "gain_norm": {}, "runs": 0}
+    f = out / "appendix_b.npz"
+    if f.exists():
+        with np.load(f) as z:
+            if [int(n) for n in z["particles"]] == list(sc.gain_particles):
+                return {
+                    "time_s": z["time_s"],
+                    "error": {n: z[f"error_N{n}"] for n in sc.gain_particles},
+                    "gain_norm": {n: z[f"gain_norm_N{n}"] for n in sc.gain_particles},
+                    "runs": int(z["runs"]),
+                }
+    t0 = time.perf_counter()
+    g = gain_study(
+        load_scenario(scenario_dir() / "test1.toml"),
+        particles=sc.gain_particles,
+        runs=sc.gain_runs,
+        duration_s=sc.gain_duration_s,
+    )
+    elapsed = time.perf_counter() - t0
+    tmp = out / "appendix_b.tmp.npz"
+    np.savez(
+        tmp,
+        time_s=g["time_s"],
+        particles=np.asarray(sc.gain_particles),
+        runs=np.asarray(g["runs"]),
+        **{f"error_N{n}": v for n, v in g["error"].items()},
+        **{f"gain_norm_N{n}": v for n, v in g["gain_norm"].items()},
+    )
+    tmp.replace(f)
+    save_timing("appendix_b_s", elapsed)
+    log(f"appendix B: {elapsed:.1f} s")
+    return g
+
+
+def _sinus(results):
+    names = {"sinusoid up": "test5", "sinusoid down": "test6", "constant 75 m": "constant75"}
+    return {
+        k: results[t]["ekf_delay"] for k, t in names.items() if "ekf_delay" in results.get(t, {})
+    }
+
+
+def _findings(results, gain) -> list[conclusions.Finding]:
+    return [
+        conclusions.lte_barely_changes_rms_but_shrinks_bounds(results),
+        conclusions.enkf_starts_lower_then_drifts(results),
+        conclusions.canyon_exceeds_open(results),
+        conclusions.descending_first_best(_sinus(results)),
+        conclusions.gain_error_falls_but_stays_large(gain["error"], gain["gain_norm"]),
+    ]
+
+
+FIGURE_NAMES = {
+    "test1": ("fig12_open_space.png", "RMS error, open space with GPS (Fig. 12)"),
+    "test2": ("fig13_open_space_lte.png", "RMS error, open space with GPS and LTE (Fig. 13)"),
+    "test3": ("fig15_high_canyon.png", "RMS error, high canyon, GPS + LTE + vision (Fig. 15)"),
+    "test4": ("fig16_low_canyon.png", "RMS error, low canyon, LTE + vision (Fig. 16)"),
+}
 
 
 def _env_figures(out: Path) -> list[str]:
@@ -128,191 +600,63 @@ def _env_figures(out: Path) -> list[str]:
     return [f[0] for f in figs]
 
 
-def reproduce(
-    out_dir: str | Path,
-    *,
-    scale: str = "quick",
-    overwrite: bool = False,
-    log: Callable[[str], None] = print,
-) -> Path:
-    """Run the reproduction at ``scale`` into ``out_dir`` (written atomically: a temporary sibling
-    folder renamed into place at the end; an existing folder is kept unless ``overwrite``)."""
-    if scale not in SCALES:
-        raise InputError(f"scale must be one of {', '.join(SCALES)}", field="--scale", value=scale)
-    sc = SCALES[scale]
-    out = check_writable(out_dir, overwrite=overwrite)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.parent / f".{out.name}.tmp-{uuid.uuid4().hex[:8]}"
-    tmp.mkdir()
-    t_start = time.perf_counter()
-    timings: dict[str, float] = {}
-    prov = provenance()  # the code that runs: taken now, not hours later at the end
-    try:
-        results, sinus, gain = _run_all(sc, tmp, timings, log)
-        _write_outputs(sc, tmp, results, sinus, gain, timings, log)
-        timings["total_s"] = time.perf_counter() - t_start
-        man = {
-            "kind": "urbannav.reproduce",
-            "scale": sc._asdict(),
-            "timings_s": timings,
-            **prov,
-        }
-        (tmp / "manifest.json").write_text(json.dumps(man, indent=2, default=str))
-        move_into_place(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    log(f"reproduction ({scale}) written to {out} in {timings['total_s']:.0f} s")
-    return out
-
-
-def _plan_of(arrays):
-    from urbannav.vehicle.guidance import GuidancePlan
-
-    return GuidancePlan(np.asarray(arrays.x_cmd), np.asarray(arrays.u_ff), np.asarray(arrays.K))
-
-
-def _run_all(sc: Scale, tmp: Path, timings: dict[str, float], log):
-    from urbannav.sim.gain_study import gain_study
-
+def collapse_rows(sc: Scale) -> list[dict]:
     sdir = scenario_dir()
-    jobs: list[tuple[str, str, Scenario]] = []
-    for t in TESTS:
-        for col in COLUMNS:
-            jobs.append((t, col, column_scenario(sdir / f"{t}.toml", col, sc)))
-    for col in COLUMNS:
-        jobs.append(("constant75", col, _constant_reference(sdir / "test5.toml", col, sc)))
-    # build every model, then give the cities of one suite structure common shapes so that
-    # they share one compiled closed loop (tests 3, 5, 6 and the reference)
-    shared: dict[str, tuple[Any, Any]] = {}  # test -> (guidance plan, city): same per column
-    models = {}
-    for t, c, s in jobs:
-        if t in shared:
-            m = build_model(s, plan=shared[t][0], city=shared[t][1])
-        else:
-            m = build_model(s)
-            a = m.arrays
-            shared[t] = (_plan_of(a), a.city)
-        models[(t, c)] = m
-    groups: dict[tuple, list[tuple[str, str]]] = {}
-    from urbannav.sim.runners import structure_key
-
-    for key, m in models.items():
-        groups.setdefault(structure_key(m), []).append(key)
-    for members in groups.values():
-        padded = pad_cities([models[k].arrays.city for k in members])
-        for k, c in zip(members, padded, strict=True):
-            m = models[k]
-            models[k] = m._replace(arrays=m.arrays._replace(city=c))
-    scenarios = {(t, c): s for t, c, s in jobs}
-
-    def run_group(members: list[tuple[str, str]]) -> list[tuple[str, str, xr.Dataset, float]]:
-        # one structure per group: one compiled closed loop, reused by its studies in turn
-        group_cache = RunnerCache()
-        done = []
-        for t, col in members:
-            t0 = time.perf_counter()
-            ds = run_study(
-                scenarios[(t, col)],
-                tmp / "runs" / f"{t}_{col}",
-                cache=group_cache,
-                model=models[(t, col)],
-            )
-            el = time.perf_counter() - t0
-            xn, xe = tables.final_rms(ds)
-            log(f"{t} {col}: RMS x_N {xn:.2f} m, x_E {xe:.2f} m ({el:.1f} s)")
-            done.append((t, col, ds, el))
-        return done
-
-    def run_gain() -> tuple[dict, float]:
-        t0 = time.perf_counter()
-        g = gain_study(
-            load_scenario(sdir / "test1.toml"),
-            particles=sc.gain_particles,
-            runs=sc.gain_runs,
-            duration_s=sc.gain_duration_s,
-        )
-        el = time.perf_counter() - t0
-        log(f"appendix B: {el:.1f} s")
-        return g, el
-
-    # Groups are independent (own compiled program, own keys): with ``sc.threads`` > 1 one
-    # group compiles while another runs; the results are the same in any order.
-    from concurrent.futures import ThreadPoolExecutor
-
-    with ThreadPoolExecutor(max_workers=sc.threads) as pool:
-        gain_future = pool.submit(run_gain)
-        futures = [pool.submit(run_group, members) for members in groups.values()]
-        finished = [x for f in futures for x in f.result()]
-        gain, timings["appendix_b"] = gain_future.result()
-    results: dict[str, dict[str, xr.Dataset]] = {}
-    by_key = {(t, col): (ds, el) for t, col, ds, el in finished}
-    for t, col, _ in jobs:  # the matrix order, whatever order the groups finished in
-        ds, el = by_key[(t, col)]
-        timings[f"{t}_{col}"] = el
-        results.setdefault(t, {})[col] = ds
-    sinus = {
-        "sinusoid up": results["test5"]["ekf_delay"],
-        "sinusoid down": results["test6"]["ekf_delay"],
-        "constant 75 m": results["constant75"]["ekf_delay"],
-    }
-    return results, sinus, gain
+    return collapse.rate_table({t: load_scenario(sdir / f"{t}.toml") for t in TESTS}, sc.particles)
 
 
-def _write_outputs(sc: Scale, tmp: Path, results, sinus, gain, timings, log) -> None:
+def _write_outputs(sc: Scale, out: Path, results, gain, log) -> None:
+    cols = list(columns_of(sc))
     for num in (9, 10):
         tests_ = [t for t, n in TABLE_OF_TEST.items() if n == num]
-        rows = tables.table_rows(results, tests_)
-        title = f"Table {num}: RMS position error at t = 20 s ({sc.name} scale)"
-        (tmp / f"table{num}.csv").write_text(tables.to_csv(rows))
-        (tmp / f"table{num}.md").write_text(tables.to_markdown(rows, title))
-    extra_rows = tables.table_rows(results, ["test5", "test6"])
-    (tmp / "table_sinusoids.csv").write_text(tables.to_csv(extra_rows))
-    names = {
-        "test1": ("fig12_open_space.png", "RMS error, open space with GPS (Fig. 12)"),
-        "test2": ("fig13_open_space_lte.png", "RMS error, open space with GPS and LTE (Fig. 13)"),
-        "test3": ("fig15_high_canyon.png", "RMS error, high canyon, GPS + LTE + vision (Fig. 15)"),
-        "test4": ("fig16_low_canyon.png", "RMS error, low canyon, LTE + vision (Fig. 16)"),
-    }
-    for t, (fname, title) in names.items():
-        figures.rms_trajectories(results[t], title, tmp / fname)
+        rows = tables.table_rows(results, tests_, cols)
+        title = f"Table {num}: RMS position error at t = {sc.duration_s:g} s ({sc.name} scale)"
+        if sc.brackets:
+            title += "; bracket columns compared with the paper's ENKF (delay)"
+        (out / f"table{num}.csv").write_text(tables.to_csv(rows))
+        (out / f"table{num}.md").write_text(tables.to_markdown(rows, title))
+    extra_rows = tables.table_rows(results, ["test5", "test6", "constant75"], cols)
+    (out / "table_sinusoids.csv").write_text(tables.to_csv(extra_rows))
+    for t, (fname, title) in FIGURE_NAMES.items():
+        if t in results:
+            figures.rms_trajectories(
+                {c: results[t][c] for c in COLUMNS if c in results[t]}, title, out / fname
+            )
     both = ("ekf_delay", "enkf_delay")
-    figures.sigma_bounds(
-        {c: results["test1"][c] for c in both},
-        {c: results["test2"][c] for c in both},
-        tmp / "fig14_lte_bounds.png",
-    )
-    figures.sinusoid_comparison(sinus, tmp / "fig17_sinusoids.png")
-    figures.gain_error(gain["time_s"], gain["error"], tmp / "figB1_gain_error.png")
-    np.savez(
-        tmp / "appendix_b.npz",
-        time_s=gain["time_s"],
-        **{f"error_N{n}": v for n, v in gain["error"].items()},
-        **{f"gain_norm_N{n}": v for n, v in gain["gain_norm"].items()},
-    )
+    if all(c in results.get(t, {}) for t in ("test1", "test2") for c in both):
+        figures.sigma_bounds(
+            {c: results["test1"][c] for c in both},
+            {c: results["test2"][c] for c in both},
+            out / "fig14_lte_bounds.png",
+        )
+    if len(_sinus(results)) == 3:
+        figures.sinusoid_comparison(_sinus(results), out / "fig17_sinusoids.png")
+    if gain["error"]:
+        figures.gain_error(gain["time_s"], gain["error"], out / "figB1_gain_error.png")
     try:
-        _env_figures(tmp)
+        _env_figures(out)
     except Exception as ex:  # noqa: BLE001 - a figure must not lose the study
         log(f"environment figures failed: {ex}")
-    findings = [
-        conclusions.lte_barely_changes_rms_but_shrinks_bounds(results),
-        conclusions.enkf_starts_lower_then_drifts(results),
-        conclusions.canyon_exceeds_open(results),
-        conclusions.descending_first_best(sinus),
-        conclusions.gain_error_falls_but_stays_large(gain["error"], gain["gain_norm"]),
-    ]
-    header = _report_header(sc, results, timings)
-    (tmp / "report.md").write_text(conclusions.render(findings, header))
+    findings = _findings(results, gain)
+    header = _report_header(sc)
+    extra = [collapse.report_section(collapse_rows(sc), sc.particles)]
+    (out / "report.md").write_text(conclusions.render(findings, header, extra_sections=extra))
 
 
-def _report_header(sc: Scale, results: dict[str, dict[str, Any]], timings: dict[str, float]) -> str:
+def _report_header(sc: Scale) -> str:
     t9 = (Path("table9.md"), Path("table10.md"))
+    brackets = (
+        " Bracket columns beside the paper's ENKF: exact-R, localised, both, and the UKF."
+        if sc.brackets
+        else ""
+    )
     return (
         f"# Reproduction of Rufa & Atkins (2016), {sc.name} scale\n\n"
         f"EKF columns: {sc.ekf_runs} runs; ENKF column: {sc.enkf_runs} runs x {sc.particles} "
         f"members; Appendix B: {sc.gain_runs} runs, N in {list(sc.gain_particles)}, "
         f"{sc.gain_duration_s:g} s. The paper used 500 runs x 1000 members (Table 7) and 100 runs "
-        "for Appendix B.\n\n"
-        f"Tables: [{t9[0]}]({t9[0]}), [{t9[1]}]({t9[1]}). Timings in manifest.json. "
+        f"for Appendix B.{brackets}\n\n"
+        f"Tables: [{t9[0]}]({t9[0]}), [{t9[1]}]({t9[1]}); the same report with figures: "
+        "[report.html](report.html). Timings in manifest.json. "
         "Interpretations of the paper: docs/paper-notes.md in the source tree.\n"
     )

@@ -16,6 +16,18 @@ COLUMN_TITLES = {
     "ekf_no_delay": "EKF (no delay)",
     "ekf_delay": "EKF (delay)",
     "enkf_delay": "ENKF (delay)",
+    # brackets beside the paper's ENKF (not columns of the paper; paper scale only)
+    "enkf_exact_r": "ENKF exact-R (delay)",
+    "enkf_localized": "ENKF localised (delay)",
+    "enkf_exact_r_localized": "ENKF exact-R + localised (delay)",
+    "ukf_delay": "UKF (delay)",
+}
+#: The paper's column that a bracket column is compared with (its "paper" value in the tables).
+COMPARED_WITH = {
+    "enkf_exact_r": "enkf_delay",
+    "enkf_localized": "enkf_delay",
+    "enkf_exact_r_localized": "enkf_delay",
+    "ukf_delay": "enkf_delay",
 }
 
 #: Table 9 (open space) and Table 10 (canyons): test -> column -> (x_N, x_E) RMS in m.
@@ -33,6 +45,7 @@ ENVIRONMENT_TITLES = {
     "test4": "Low canyon (vision-OF/no GPS)",
     "test5": "Sinusoid up from 75 m (realistic city)",
     "test6": "Sinusoid down from 75 m (realistic city)",
+    "constant75": "Constant 75 m (realistic city, Fig. 17 reference)",
 }
 #: Appendix B: ensemble sizes and runs of the gain-approximation study (Fig. B1).
 APPENDIX_B_PARTICLES = (500, 1000, 5000, 10000)

@@ -8,7 +8,12 @@ from collections.abc import Mapping
 
 import xarray as xr
 
-from urbannav.report.published import COLUMN_TITLES, COLUMNS, ENVIRONMENT_TITLES, PUBLISHED_RMS
+from urbannav.report.published import (
+    COLUMN_TITLES,
+    COMPARED_WITH,
+    ENVIRONMENT_TITLES,
+    PUBLISHED_RMS,
+)
 
 
 def final_rms(ds: xr.Dataset) -> tuple[float, float]:
@@ -17,16 +22,24 @@ def final_rms(ds: xr.Dataset) -> tuple[float, float]:
     return float(fin.sel(state="x_N")), float(fin.sel(state="x_E"))
 
 
-def table_rows(results: Mapping[str, Mapping[str, xr.Dataset]], tests: list[str]) -> list[dict]:
-    """One row per (test, column): ours and the paper's values (``results[test][column]``)."""
+def table_rows(
+    results: Mapping[str, Mapping[str, xr.Dataset]],
+    tests: list[str],
+    columns: list[str] | None = None,
+) -> list[dict]:
+    """One row per (test, column): ours and the paper's values (``results[test][column]``).
+    ``columns``: which, in order (default: every known column, the paper's first). A bracket
+    column (not in the paper) is put beside the paper column it is compared with
+    (:data:`~urbannav.report.published.COMPARED_WITH`)."""
     rows = []
     for t in tests:
-        for col in COLUMNS:
+        for col in COLUMN_TITLES if columns is None else columns:
             if col not in results.get(t, {}):
                 continue
             ds = results[t][col]
             xn, xe = final_rms(ds)
-            pub = PUBLISHED_RMS.get(t, {}).get(col, (float("nan"), float("nan")))
+            ref = COMPARED_WITH.get(col, col)
+            pub = PUBLISHED_RMS.get(t, {}).get(ref, (float("nan"), float("nan")))
             rows.append(
                 {
                     "test": t,
@@ -38,6 +51,9 @@ def table_rows(results: Mapping[str, Mapping[str, xr.Dataset]], tests: list[str]
                     "x_N_paper_m": pub[0],
                     "x_E_ours_m": round(xe, 3),
                     "x_E_paper_m": pub[1],
+                    "x_N_ratio": round(xn / pub[0], 3) if pub[0] == pub[0] else float("nan"),
+                    "x_E_ratio": round(xe / pub[1], 3) if pub[1] == pub[1] else float("nan"),
+                    "paper_column": COLUMN_TITLES[ref] if ref in PUBLISHED_RMS.get(t, {}) else "",
                 }
             )
     return rows

@@ -86,41 +86,112 @@ def _sigma_valid(inst, env: Env, p: NoiseParams, dtype):
     return _types.module(inst.model).sigma_valid(inst, env, p, dtype)
 
 
-def measure(inst, x_true, env: Env, key, params: NoiseParams | None = None) -> Measurement:
+def measure(
+    inst, x_true, env: Env, key, params: NoiseParams | None = None, model=None
+) -> Measurement:
     """Eq. 4 for one instance: ``z = x_true[idx] + sigma * N(0, I_m)``.
 
     x_true (12,) true state; env: ``Env`` at the true position; key: the acquisition's PRNG key
     (``noise.acquisition_key``); params: override of ``inst.params()`` (e.g. traced for a
     sweep). ``valid`` covers the environment only (availability table, wall in range,
-    intersection policy); AND it with the schedule (``measure_at`` does).
+    intersection policy); AND it with the schedule (``measure_at`` does). ``model``: a
+    measurement model to use instead of the instance's (the ground-relative speed in wind,
+    urbannav.wind.ground).
     """
     x_true = jnp.asarray(x_true)
     dtype = _float_dtype(x_true)
     p = inst.params(dtype) if params is None else params
     sigma, valid = _sigma_valid(inst, env, p, dtype)
     sigma = jnp.where(valid, sigma, jnp.ones_like(sigma)).astype(dtype)
-    hx = inst.meas_model().predict(x_true).astype(dtype)
+    hx = (inst.meas_model() if model is None else model).predict(x_true).astype(dtype)
     eps = jax.random.normal(key, hx.shape, dtype)
     return Measurement(hx + sigma * eps, sigma, jnp.asarray(valid, bool))
 
 
-def filter_sigma(inst, env: Env, dtype=None) -> jax.Array:
+def filter_sigma(inst, env: Env, dtype=None, params: NoiseParams | None = None) -> jax.Array:
     """The 1-sigma ``(m,)`` the filter assumes for ``inst`` in ``env`` (its R = diag(sigma^2)).
 
     Equals the true sigma unless the configuration set ``filter_noise``. Where the true
-    measurement would be invalid the value is the placeholder 1.
+    measurement would be invalid the value is the placeholder 1. ``params``: the filter's
+    noise parameters as (traced) arrays, default ``inst.params(dtype, filter=True)``.
     """
     dtype = _float_dtype(env.wall_left_m) if dtype is None else dtype
-    p = inst.params(dtype, filter=True)
+    p = inst.params(dtype, filter=True) if params is None else params
     sigma, valid = _sigma_valid(inst, env, p, dtype)
     return jnp.where(valid, sigma, jnp.ones_like(sigma)).astype(dtype)
 
 
-def available(inst, env: Env) -> jax.Array:
+def available(inst, env: Env, params: NoiseParams | None = None) -> jax.Array:
     """Whether the environment allows ``inst`` a measurement at the true position (bool ``()``):
     the availability table by class, and for vision a wall in range on its side."""
     dtype = _float_dtype(env.wall_left_m)
-    return _sigma_valid(inst, env, inst.params(dtype), dtype)[1]
+    p = inst.params(dtype) if params is None else params
+    return _sigma_valid(inst, env, p, dtype)[1]
+
+
+def _hook(inst, name: str):
+    return getattr(_types.module(inst.model), name, None)
+
+
+def acquire(inst, x_true, env: Env, key, k, dtype, params=None, filter_params=None):
+    """What sensor ``inst`` stores in its delay line at acquisition step ``k`` (the engine's
+    stage 4): ``(z (m,), filter_sigma (m,), valid (), aux)``.
+
+    A model with its own acquisition (an optional ``measure(inst, x_true, env, key, k, dtype)``
+    in its type module, e.g. GNSS: pseudoranges with a clock bias, NLOS excess, the receiver's
+    fix) returns these itself, ``aux`` being a pytree the filter's ``h(x, aux)`` needs (it
+    travels with the measurement through the delay line); the hook may return ``None`` for an
+    instance that uses the standard path (a static, set-up choice). Every other model: Eq. 4 by
+    :func:`measure` (``z = h(x_true) + sigma N(0, I)``), the filter's sigma by
+    :func:`filter_sigma`, and ``aux = ()``; ``params`` / ``filter_params``: the true and the
+    filter's :class:`NoiseParams` as (traced) engine inputs (default the instance's own), so a
+    study over noise levels and availability shares one program."""
+    hook = _hook(inst, "measure")
+    out = None if hook is None else hook(inst, x_true, env, key, k, dtype)
+    if out is not None:
+        return out
+    meas = measure(inst, x_true, env, key, params)
+    return meas.z, filter_sigma(inst, env, dtype, filter_params), meas.valid, ()
+
+
+def own_acquisition(inst) -> bool:
+    """Whether ``inst`` acquires through its model's own ``measure`` hook (which may read its
+    static tables) rather than :func:`measure` with the traced :class:`NoiseParams`; a hook that
+    returns ``None`` for this instance (a static choice) means the standard path."""
+    hook = _hook(inst, "measure")
+    if hook is None:
+        return False
+    x = jnp.zeros((12,), jnp.float32)
+    env = make_env(1, 1, jnp.asarray(jnp.inf, jnp.float32), jnp.asarray(jnp.inf, jnp.float32))
+    out = jax.eval_shape(
+        lambda: hook(inst, x, env, jax.random.PRNGKey(0), jnp.int32(0), jnp.float32)
+    )
+    return out is not None
+
+
+def aux_template(inst, dtype) -> Any:
+    """Shapes and dtypes (``jax.ShapeDtypeStruct`` pytree) of one acquisition's ``aux`` of
+    ``inst`` (``()`` for models without their own acquisition)."""
+    if _hook(inst, "measure") is None:
+        return ()
+    x = jnp.zeros((12,), dtype)
+    env = make_env(1, 1, jnp.asarray(jnp.inf, dtype), jnp.asarray(jnp.inf, dtype))
+    out = jax.eval_shape(lambda: acquire(inst, x, env, jax.random.PRNGKey(0), jnp.int32(0), dtype))
+    return out[3]
+
+
+def diagnostic_names(inst) -> tuple[str, ...]:
+    """Names of the per-step diagnostics of ``inst`` (the optional ``diagnostic_names(inst)`` of
+    its type module, e.g. GNSS: received and NLOS satellites, DOP), recorded on the grid."""
+    hook = _hook(inst, "diagnostic_names")
+    return () if hook is None else tuple(hook(inst))
+
+
+def diagnostics(inst, x_true, env: Env, k, dtype) -> tuple:
+    """Values ``()`` of :func:`diagnostic_names` at the true state at step ``k`` (the model's
+    ``diagnostics(inst, x_true, env, k, dtype) -> tuple``); ``()`` when it has none."""
+    hook = _hook(inst, "diagnostics")
+    return () if hook is None else tuple(hook(inst, x_true, env, k, dtype))
 
 
 def measure_at(

@@ -32,12 +32,54 @@ STEP_ABS_TOL = 1e-9
 
 
 class Schedule(NamedTuple):
-    """Static schedule in steps of ``dt_s``: ``period_steps >= 1``, ``phase_steps >= 0``,
-    ``delay_steps >= 0``."""
+    """Schedule in steps of ``dt_s``: ``period_steps >= 1``, ``phase_steps >= 0``,
+    ``delay_steps >= 0``. Python ints at set-up; inside the engine the same fields may be
+    traced int32 scalars (:func:`traced`), so that a trade study over rates, phases and delays
+    runs one compiled program (the predicates below take either)."""
 
     period_steps: int
     phase_steps: int
     delay_steps: int
+
+
+class Capacity(NamedTuple):
+    """Static storage of one sensor's measurements in flight: ``ring`` delay-line entries
+    (``>= floor(d / T) + 1``) and ``slots`` clone slots of a delayed filter
+    (``>= ceil(d / T)``; 0: the sensor is fused at its arrival with no clone). Larger values
+    than a schedule needs are exact (the round robin just uses more entries); a study pads its
+    points to the largest (:func:`pad_capacity`), so they share one compiled program."""
+
+    ring: int
+    slots: int
+
+
+def capacity(schedule: Schedule, *, clone: bool = True) -> Capacity:
+    """The smallest :class:`Capacity` of a (static) schedule; ``clone=False``: no clone slots
+    (the "acquisition" and "naive" fusion modes)."""
+    return Capacity(
+        schedule.delay_steps // schedule.period_steps + 1,
+        max_in_flight(schedule) if clone else 0,
+    )
+
+
+def pad_capacity(caps) -> Capacity:
+    """The elementwise largest of several capacities of one sensor. (A point where the
+    sensor is undelayed keeps ``slots = 0``, see :func:`urbannav.sim.model.build_model`: its
+    fusion is not routed through a clone, so a study over delays that include 0 has two
+    structures.)"""
+    caps = list(caps)
+    return Capacity(max(c.ring for c in caps), max(c.slots for c in caps))
+
+
+def as_array(schedules) -> np.ndarray:
+    """``(n, 3)`` int32 rows ``(period, phase, delay)`` of static schedules (engine input)."""
+    rows = [tuple(int(v) for v in s) for s in schedules]
+    return np.asarray(rows, dtype=np.int32).reshape(len(rows), 3)
+
+
+def traced(row) -> Schedule:
+    """A :class:`Schedule` of (traced) int32 scalars from one row of :func:`as_array`."""
+    return Schedule(row[0], row[1], row[2])
 
 
 def _whole_steps(value_s: float, dt_s: float, *, field: str, round_to_steps: bool) -> int:

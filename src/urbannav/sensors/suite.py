@@ -22,6 +22,7 @@ building), or a 3x3 nested list of booleans ``[ALT-1][SL-1]``.
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -262,12 +263,21 @@ def needs_city(suite: Suite) -> bool:
     return any(hasattr(types.module(i.model), "resolve") for i in suite)
 
 
-def resolve_suite(suite: Suite, city) -> Suite:
-    """Bind what the sensors' models take from the city (e.g. range beacons on its antennas)."""
+def resolve_suite(suite: Suite, city, site=None) -> Suite:
+    """Bind what the sensors' models take from the city (e.g. range beacons on its antennas).
+
+    ``site``: where and when (:class:`urbannav.gnss.site.Site`: the city's geodetic origin,
+    the scenario's UTC epoch, the clock step), passed to a model whose ``resolve`` takes a
+    ``site`` argument (GNSS: the satellites over the city)."""
     out = []
     for inst in suite:
         mod = types.module(inst.model)
-        out.append(mod.resolve(inst, city) if hasattr(mod, "resolve") else inst)
+        if not hasattr(mod, "resolve"):
+            out.append(inst)
+        elif "site" in inspect.signature(mod.resolve).parameters:
+            out.append(mod.resolve(inst, city, site=site))
+        else:
+            out.append(mod.resolve(inst, city))
     return Suite(tuple(out), suite.dt_s)
 
 

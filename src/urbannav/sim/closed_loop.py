@@ -30,11 +30,14 @@ from urbannav.city.geometry import wall_distance
 from urbannav.sensors import delay_line
 from urbannav.sensors import models as smodels
 from urbannav.sensors import noise as snoise
+from urbannav.sensors.schedule import traced as traced_schedule
 from urbannav.sim.model import Arrays, Model
 from urbannav.states import PSI, XE, XN
 from urbannav.states import H as H_IDX
 from urbannav.vehicle import guidance, integrate
 from urbannav.vehicle.dynamics import derivatives
+from urbannav.wind import field as air_field
+from urbannav.wind import ground as air_ground
 
 # Domains that separate the run key's streams (sensors use their own, see sensors.noise).
 _FILTER_DOMAIN = 0x5EED_F11
@@ -52,6 +55,8 @@ class Carry(NamedTuple):
     lines: tuple
     nis_sum: Any
     nis_count: Any
+    #: the air (urbannav.wind.field.AirState) with a ``[wind]``; None in still air
+    air: Any = None
 
 
 class Record(NamedTuple):
@@ -73,6 +78,19 @@ class Record(NamedTuple):
     nis_count: Any
     gain_error: Any = None  #: (n_steps,) Appendix B, only with ``record_gain``
     gain_norm: Any = None  #: (n_steps,)
+    #: (n_rec+1, n_diag) the sensors' per-step diagnostics at the true state (e.g. GNSS
+    #: received/NLOS satellites and DOP; names: :func:`diagnostic_names`), None if none
+    diag: Any = None
+    #: (n_rec+1, 3) NED wind at the true aircraft, with a ``[wind]`` or ``filter.wind``
+    wind_truth: Any = None
+    #: (n_rec+1, 2) estimated (w_N, w_E) and its 1-sigma, with ``filter.wind = "estimate"``
+    wind_estimate: Any = None
+    wind_std: Any = None
+
+
+def diagnostic_names(model: Model) -> tuple[tuple[str, str], ...]:
+    """``(sensor, name)`` of each column of ``Record.diag`` (the sensors' ``DIAGNOSTICS``)."""
+    return tuple((inst.name, n) for inst in model.suite for n in smodels.diagnostic_names(inst))
 
 
 def environment(city, x, *, max_range_m=jnp.inf):
@@ -96,7 +114,10 @@ def make_truth_step(model: Model):
     truth_noise = bool(model.scenario.vehicle.truth_process_noise)
 
     def truth_step(x, u, env, key, *, params, q_sd):
-        x_next = integrate.rk4_step_looped(derivatives, x, u, dt, params)
+        if env is None:  # still air
+            x_next = integrate.rk4_step_looped(derivatives, x, u, dt, params)
+        else:  # env: urbannav.wind.field.AirSample, the wind over the step
+            x_next = air_field.rk4_in_air(x, u, dt, params, env)
         if truth_noise:  # static: no draws at all when the truth is deterministic
             x_next = x_next + q_sd * jax.random.normal(key, x.shape, x.dtype)
         return x_next
@@ -123,7 +144,19 @@ def make_run(model: Model, *, record_gain: bool = False):
     n_rec = model.n_steps // R
     dtype = model.dtype
     n_s = len(suite)
+    n_diag = len(diagnostic_names(model))
     truth_step = make_truth_step(model)
+    air = model.air  # static AirConfig, or None (still air)
+    n_x = int(model.arrays.P0.shape[0])  # 12, or 14 with the wind estimated
+    has_wind = air is not None or n_x > 12
+    # sensors measuring a ground-relative speed (GPS speed, optical flow): in wind, the truth
+    # measures |v_g| (urbannav.wind.ground); in still air the plain model, unchanged
+    ground = [
+        air_ground.ground_model(inst, inst.meas_model())
+        if air is not None and any(air_ground.flags(inst))
+        else None
+        for inst in suite
+    ]
 
     def run(arrays: Arrays, key):
         params = arrays.params
@@ -131,41 +164,68 @@ def make_run(model: Model, *, record_gain: bool = False):
         k_init = jax.random.fold_in(key, _INIT_DOMAIN)
         k_filt = jax.random.fold_in(key, _FILTER_DOMAIN)
         k_truth = jax.random.fold_in(key, _TRUTH_DOMAIN)
+        k_air = jax.random.fold_in(key, air_field.AIR_DOMAIN)  # the air's own stream
         skeys = [snoise.sensor_key(key, inst.name) for inst in suite]
+        # the schedules as traced values (one program for a study over rates and delays)
+        traced_schedules = tuple(traced_schedule(arrays.schedules[i]) for i in range(n_s))
         x0 = arrays.x0
         q_sd = jnp.sqrt(arrays.Q_truth)
 
         def sense(i, k, x, env, line):
             """Stage 4 for sensor i at step k: acquire if due (into its delay line), read what
             arrives."""
-            inst, sch = suite[i], schedules[i]
+            inst, sch = suite[i], traced_schedules[i]
+            npar, fpar = arrays.noise[i]  # true and filter noise parameters (traced)
 
-            def measure():
-                meas = smodels.measure(inst, x, env, snoise.acquisition_key(skeys[i], k))
-                return meas.z, smodels.filter_sigma(inst, env, dtype), meas.valid
+            def measure():  # (z, filter sigma, valid, aux): Eq. 4 or the model's own
+                kk = snoise.acquisition_key(skeys[i], k)
+                if ground[i] is not None:  # static: x is [x (12,), wind_ned (3,)]
+                    meas = smodels.measure(inst, x, env, kk, npar, model=ground[i])
+                    return meas.z, smodels.filter_sigma(inst, env, dtype, fpar), meas.valid, ()
+                xt = x[:12] if air is not None else x
+                return smodels.acquire(inst, xt, env, kk, k, dtype, npar, fpar)
 
             line = delay_line.push(line, sch, k, measure)
             return line, delay_line.read(line, sch, k)
 
-        def one_step(c: Carry, k) -> tuple[Carry, Any]:
+        def one_step(c: Carry, k_eta) -> tuple[Carry, Any]:
+            k, eta = k_eta  # eta: this step's Dryden noise (None without turbulence)
             # 1. controller on the previous estimate (Eq. 3)
             x_hat = filt.mean(c.fstate)
+            if n_x > 12:  # static: the wind states are not fed back (Eq. 3 on the 12 states)
+                x_hat = x_hat[:12]
             u = guidance.control(arrays.x_cmd[k], arrays.u_ff[k], arrays.K[k], x_hat, params)
-            # 2. truth step
+            # 2. truth step (in the air: the wind over the step, urbannav.wind.field)
+            air_c, air_env = c.air, None
+            if air is not None:
+                air_c, air_env = air_field.advance_air(
+                    air, arrays.air, c.air, c.x, k, model.dt_s, eta
+                )
             x_next = truth_step(
-                c.x, u, None, jax.random.fold_in(k_truth, k), params=params, q_sd=q_sd
+                c.x, u, air_env, jax.random.fold_in(k_truth, k), params=params, q_sd=q_sd
             )
             k1 = k + 1
             # 3. environment at the true position
             env = environment(city, x_next)
+            x_sense = x_next
+            if air is not None:
+                air_c = air_field.observe(air, arrays.air, air_c, env.alt_class, env.sl_class)
+                x_sense = jnp.concatenate([x_next, air_c.wind])
             # 4. sensors: acquisitions into the delay lines, arrivals out
             lines, arrivals = [], []
             for i in range(n_s):
-                line, arr = sense(i, k1, x_next, env, c.lines[i])
+                line, arr = sense(i, k1, x_sense, env, c.lines[i])
                 lines.append(line)
                 arrivals.append(arr)
             # 5. estimator: predict with u, fuse the arrivals
-            fs, info = filt.step(c.fstate, u, k1, tuple(arrivals), jax.random.fold_in(k_filt, k1))
+            fs, info = filt.step(
+                c.fstate,
+                u,
+                k1,
+                tuple(arrivals),
+                jax.random.fold_in(k_filt, k1),
+                schedules=traced_schedules,
+            )
             nis_sum, nis_cnt = c.nis_sum, c.nis_count
             if n_s:
                 fused = jnp.isfinite(info.nis)
@@ -176,38 +236,75 @@ def make_run(model: Model, *, record_gain: bool = False):
                 ge = jnp.where(jnp.isfinite(info.gain_error), info.gain_error, 0.0)
                 gn = jnp.where(jnp.isfinite(info.gain_norm), info.gain_norm, 0.0)
                 ys = (jnp.sqrt(jnp.sum(ge**2)), jnp.sqrt(jnp.sum(gn**2)))
-            return Carry(x_next, fs, tuple(lines), nis_sum, nis_cnt), ys
+            return Carry(x_next, fs, tuple(lines), nis_sum, nis_cnt, air=air_c), ys
 
-        def snapshot(x, fs):
+        def snapshot(x, fs, k, air_s=None):
             xm, P = filt.mean_cov(fs)
             env = environment(city, x)
-            avail = [smodels.available(inst, env) for inst in suite]
+            avail = [
+                smodels.available(inst, env, arrays.noise[i][0]) for i, inst in enumerate(suite)
+            ]
             av = jnp.stack(avail) if avail else jnp.zeros((0,), bool)
             sd = jnp.sqrt(jnp.clip(jnp.diag(P), 0))
-            return (x, xm, sd, _nees(xm, P, x), env.alt_class, env.sl_class, av)
+            wind = jnp.zeros((3,), dtype) if air_s is None else air_s.wind
+            x_t = jnp.concatenate([x, wind[:2]]) if n_x > 12 else x  # NEES of the augmented state
+            out = (x, xm[:12], sd[:12], _nees(xm, P, x_t), env.alt_class, env.sl_class, av)
+            if n_diag:  # static: sensors with per-step diagnostics (GNSS)
+                vals = [v for inst in suite for v in smodels.diagnostics(inst, x, env, k, dtype)]
+                out = out + (jnp.stack([jnp.asarray(v, dtype) for v in vals]),)
+            if has_wind:  # static: the wind at the truth (and its estimate)
+                out = out + (wind,)
+                if n_x > 12:
+                    out = out + (xm[12:14], sd[12:14])
+            return out
 
         def block(c: Carry, j):
             ks = j * R + jnp.arange(R)
-            c, ys = lax.scan(one_step, c, ks)
-            return c, (snapshot(c.x, c.fstate), ys)
+            # the air's own stream, one draw per block (urbannav.wind.field.block_noise)
+            eta = None
+            if air is not None:
+                eta = air_field.block_noise(air, jax.random.fold_in(k_air, j), R, dtype)
+            c, ys = lax.scan(one_step, c, (ks, eta))
+            return c, (snapshot(c.x, c.fstate, (j + 1) * R, c.air), ys)
 
-        fstate = filt.init(k_init, x0, arrays.P0)
+        air0 = None
+        x0_filter = x0
+        if air is not None:
+            env0 = environment(city, x0)
+            target0 = air_field.shelter_target_at(air, arrays.air, env0.alt_class, env0.sl_class)
+            air0 = air_field.init_air(
+                air, arrays.air, x0, target0, jax.random.fold_in(key, air_field.AIR_INIT_DOMAIN)
+            )
+        if n_x > 12:  # the filter's prior about the true initial wind (Table 8's convention)
+            w0 = jnp.zeros((2,), dtype) if air0 is None else air0.wind[:2]
+            x0_filter = jnp.concatenate([x0, w0])
+        fstate = filt.init(k_init, x0_filter, arrays.P0)
         carry0 = Carry(
             x=x0,
             fstate=fstate,
             lines=tuple(
-                delay_line.empty(sch, inst.m, dtype)
-                for inst, sch in zip(suite, schedules, strict=True)
+                delay_line.empty(
+                    sch, inst.m, dtype, smodels.aux_template(inst, dtype), ring=cap.ring
+                )
+                for inst, sch, cap in zip(suite, schedules, model.capacity, strict=True)
             ),
             nis_sum=jnp.zeros((n_s,), dtype),
             nis_count=jnp.zeros((n_s,), jnp.int32),
+            air=air0,
         )
-        first = snapshot(x0, fstate)
+        first = snapshot(x0, fstate, 0, air0)
         carry, (recs, ys) = lax.scan(block, carry0, jnp.arange(n_rec))
         stacked = [jnp.concatenate([f[None], r], axis=0) for f, r in zip(first, recs, strict=True)]
         gains = {}
         if record_gain:
             gains = {"gain_error": ys[0].reshape(-1), "gain_norm": ys[1].reshape(-1)}
+        if has_wind:  # static: popped from the end, before the diagnostics
+            if n_x > 12:
+                gains["wind_std"] = stacked.pop()
+                gains["wind_estimate"] = stacked.pop()
+            gains["wind_truth"] = stacked.pop()
+        if n_diag:
+            gains["diag"] = stacked.pop()
         return Record(*stacked, nis_sum=carry.nis_sum, nis_count=carry.nis_count, **gains)
 
     return run

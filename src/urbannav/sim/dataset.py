@@ -11,6 +11,7 @@ import xarray as xr
 from urbannav.config import dump_scenario
 from urbannav.results import metrics
 from urbannav.results.store import provenance
+from urbannav.sim.closed_loop import diagnostic_names
 from urbannav.sim.model import Model
 from urbannav.states import STATE_NAMES
 
@@ -48,6 +49,17 @@ def to_dataset(rec: dict[str, np.ndarray], model: Model, *, seed: int) -> xr.Dat
             "sensor": sensors,
         },
     )
+    if "wind_truth" in rec:  # the air (urbannav.wind): NED wind at the truth, its estimate
+        ds["wind_truth"] = (("run", "time", "wind_axis"), rec["wind_truth"])
+        ds = ds.assign_coords(wind_axis=["w_N", "w_E", "w_D"])
+    if "wind_estimate" in rec:
+        ds["wind_estimate"] = (("run", "time", "wind_axis_h"), rec["wind_estimate"])
+        ds["wind_std"] = (("run", "time", "wind_axis_h"), rec["wind_std"])
+        ds = ds.assign_coords(wind_axis_h=["w_N", "w_E"])
+    if "diag" in rec:  # the sensors' per-step diagnostics, one variable each: gnss_hdop, ...
+        names = diagnostic_names(model)
+        for c, (sensor, name) in enumerate(names):
+            ds[f"{sensor}_{name}"] = (("run", "time"), np.asarray(rec["diag"])[:, :, c])
     s = model.scenario
     attrs: dict[str, Any] = {
         "scenario_toml": dump_scenario(s),
@@ -59,7 +71,8 @@ def to_dataset(rec: dict[str, np.ndarray], model: Model, *, seed: int) -> xr.Dat
         "filter_options": json.dumps(model.filt.options.model_dump()),
         "dt_s": model.dt_s,
         "dtype": np.dtype(model.dtype).name,
-        "nees_band_95": list(metrics.nees_band(runs)),
+        # NEES over the filter's state: 14 dof with filter.wind = "estimate"
+        "nees_band_95": list(metrics.nees_band(runs, int(model.arrays.P0.shape[0]))),
     }
     attrs.update(provenance())
     ds.attrs = attrs

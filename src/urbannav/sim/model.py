@@ -21,13 +21,18 @@ from urbannav.city.generate import PRESETS
 from urbannav.config import Scenario
 from urbannav.errors import InputError
 from urbannav.filters.fusion import Filter, FusedSensor, make_filter
-from urbannav.sensors.schedule import without_delay
+from urbannav.gnss.site import site_for
+from urbannav.sensors.schedule import Capacity, pad_capacity, without_delay
+from urbannav.sensors.schedule import as_array as sched_as_array
+from urbannav.sensors.schedule import capacity as sched_capacity
 from urbannav.sensors.suite import SensorConfig, needs_city, resolve_suite
 from urbannav.sensors.suite import build_suite as _build
 from urbannav.states import N_STATES
 from urbannav.vehicle import guidance, integrate
 from urbannav.vehicle.dynamics import derivatives
 from urbannav.vehicle.params import aircraft
+from urbannav.wind import field as air_field
+from urbannav.wind import ground as air_ground
 
 
 class Arrays(NamedTuple):
@@ -49,6 +54,14 @@ class Arrays(NamedTuple):
     Q_truth: Any
     params: Any
     city: Any
+    #: (n_sensors, 3) int32 ``(period, phase, delay)`` steps of each sensor as the engine uses
+    #: them (traced: a study over rates, phases and delays shares one program; Table 4)
+    schedules: Any = None
+    #: per sensor, ``(true, filter)`` :class:`~urbannav.sensors.noise_params.NoiseParams`
+    #: (sigma tables by class, availability, vision's pixel noise; Tables 4-6, Eqs. 5-6), traced
+    noise: Any = None
+    #: the air (urbannav.wind.field.AirArrays) of a scenario with ``[wind]``; None: still air
+    air: Any = None
 
 
 class Model(NamedTuple):
@@ -64,6 +77,11 @@ class Model(NamedTuple):
     dt_s: float
     record_every: int
     dtype: Any
+    #: per sensor, the static :class:`~urbannav.sensors.schedule.Capacity` (delay-line entries,
+    #: clone slots) the program is compiled for: the schedule's own, or a study's padding
+    capacity: tuple = ()
+    #: the air's static structure (urbannav.wind.field.AirConfig); None: still air
+    air: Any = None
 
 
 def filter_mode(delay_compensation: bool | str) -> str:
@@ -149,7 +167,8 @@ def check_scenario(scenario: Scenario, base_dir: str | None = None) -> None:
 
     suite = build_suite(scenario)
     if needs_city(suite):  # e.g. range beacons on the city's antennas: bind them now
-        resolve_suite(suite, build_city(scenario, base_dir))
+        city = build_city(scenario, base_dir)
+        resolve_suite(suite, city, site_for(scenario, city))
     aircraft(scenario.vehicle.params, **scenario.vehicle.overrides)
     c = scenario.city
     if c.preset is not None:
@@ -172,6 +191,10 @@ def check_scenario(scenario: Scenario, base_dir: str | None = None) -> None:
             field="output.record_every_steps",
             value=rec,
         )
+    if scenario.guidance.profile == "route":  # the route in the city (corridor, clearance)
+        from urbannav.city.routing import check_route
+
+        check_route(scenario)
 
 
 def build_model(
@@ -181,12 +204,16 @@ def build_model(
     record_gain: bool = False,
     plan: Any = None,
     city: Any = None,
+    capacity: Any = None,
 ) -> Model:
     """Everything the closed loop needs, from a validated scenario.
 
     ``record_gain``: the ENKF also reports its gain error per sensor (Appendix B).
     ``plan``, ``city``: a guidance plan / city already built for this scenario's ``[guidance]``
-    and ``[city]`` (studies that differ only in the filter share them)."""
+    and ``[city]`` (studies that differ only in the filter share them). ``capacity``: per
+    sensor name, a :class:`~urbannav.sensors.schedule.Capacity` to pad to (a study's largest,
+    :func:`study_capacity`), so that points differing only in rates, phases or delays share
+    one compiled program; default each schedule's own."""
 
     mc = scenario.montecarlo
     if dtype is None:
@@ -202,13 +229,20 @@ def build_model(
     params = aircraft(scenario.vehicle.params, **scenario.vehicle.overrides)
     city = build_city(scenario) if city is None else city
     plan = build_guidance(scenario, params) if plan is None else plan
-    suite = resolve_suite(build_suite(scenario), city)
+    suite = resolve_suite(build_suite(scenario), city, site_for(scenario, city))
     mode = filter_mode(scenario.filter.delay_compensation)
     schedules = []
     fused = []
+    caps = []
     for inst in suite:
         sch = without_delay(inst.schedule) if mode == "acquisition" else inst.schedule
         schedules.append(sch)
+        cap = sched_capacity(sch, clone=mode == "clone")
+        if capacity is not None and inst.name in capacity:
+            pad = capacity[inst.name]
+            # an undelayed sensor stays undelayed (no clone slot): fused at its acquisition
+            cap = pad_capacity([cap, pad if cap.slots else pad._replace(slots=0)])
+        caps.append(cap)
         fused.append(
             FusedSensor(
                 inst.name,
@@ -217,6 +251,7 @@ def build_model(
                 sch.phase_steps,
                 sch.delay_steps,
                 inst.meas_model(),
+                slots=cap.slots,
             )
         )
     x0 = np.asarray(scenario.vehicle.initial_state.as_list(scenario.guidance.alt_m), float)
@@ -236,6 +271,19 @@ def build_model(
 
     def ensemble_step_fn(x, u, _p=params):
         return integrate.rk4_step(derivatives, x, u, dt, _p)
+
+    air = air_field.build_air(scenario, params, plan.x_cmd, dtype)
+    if f.wind == "estimate":  # the horizontal wind as random-walk states (14,)
+        sig0 = air_field.WIND_SIGMA0_MPS if f.wind_sigma0_mps is None else f.wind_sigma0_mps
+        qw = air_field.WIND_PROCESS_NOISE if f.wind_process_noise is None else f.wind_process_noise
+        P0 = air_field.pad_covariance(P0, sig0**2)
+        Q = air_field.pad_covariance(Q, qw)
+        step_fn = air_field.augmented_step(params, dt, integrate.rk4_step_looped)
+        ensemble_step_fn = air_field.augmented_step(params, dt, integrate.rk4_step)
+        fused = [
+            fs._replace(model=air_ground.ground_model(inst, fs.meas_model))
+            for fs, inst in zip(fused, suite, strict=True)
+        ]
 
     filt = make_filter(
         f.kind,
@@ -261,7 +309,34 @@ def build_model(
         Q_truth=cast(Q_truth),
         params=jax.tree_util.tree_map(cast, params),
         city=city,
+        schedules=jnp.asarray(sched_as_array(schedules)),
+        noise=tuple((inst.params(dtype), inst.params(dtype, filter=True)) for inst in suite),
+        air=None if air is None else air[1],
     )
     return Model(
-        scenario, arrays, tuple(suite), tuple(schedules), filt, mode, n_steps, dt, rec, dtype
+        scenario,
+        arrays,
+        tuple(suite),
+        tuple(schedules),
+        filt,
+        mode,
+        n_steps,
+        dt,
+        rec,
+        dtype,
+        capacity=tuple(caps),
+        air=None if air is None else air[0],
     )
+
+
+def study_capacity(scenarios) -> dict[str, Capacity]:
+    """Per sensor name, the largest :class:`Capacity` over ``scenarios`` (cheap: builds the
+    sensor suites only). Passed to :func:`build_model` as ``capacity``, it gives every point of
+    a study that differs only in rates, phases and delays the same compiled program."""
+    out: dict[str, list[Capacity]] = {}
+    for sc in scenarios:
+        mode = filter_mode(sc.filter.delay_compensation)
+        for inst in build_suite(sc):
+            sch = without_delay(inst.schedule) if mode == "acquisition" else inst.schedule
+            out.setdefault(inst.name, []).append(sched_capacity(sch, clone=mode == "clone"))
+    return {name: pad_capacity(c) for name, c in out.items()}

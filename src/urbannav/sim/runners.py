@@ -1,6 +1,7 @@
 """Sharing compiled closed loops between studies of the same static structure.
 
-A closed loop is compiled for its static structure (sensor suite and schedules, filter kind,
+A closed loop is compiled for its static structure (sensor suite and the storage its schedules
+need, filter kind,
 mode, members, clock, record grid, dtype, aircraft) and its array shapes. Studies that agree on
 all of these reuse one compiled program: :class:`RunnerCache` keys runners by the structure, and
 :func:`pad_cities` gives several cities common array shapes (masked padding) so that, e.g., the
@@ -9,21 +10,35 @@ paper's tests 3, 5 and 6 share one program per filter column.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
+from urbannav.sensors import models as smodels
 from urbannav.sim.closed_loop import make_chunk_runner
 from urbannav.sim.model import Model
+
+
+def _instance_structure(inst) -> Any:
+    """A sensor instance without what the engine takes as traced inputs: its schedule
+    (``Arrays.schedules``) and, for models that draw through :mod:`urbannav.sensors.models`
+    (no acquisition hook of their own), its noise tables and availability (``Arrays.noise``)."""
+    out = dataclasses.replace(inst, schedule=None, rate_hz=0.0, delay_s=0.0)
+    if not smodels.own_acquisition(inst):
+        out = dataclasses.replace(out, sigma_table=(), filter_sigma_table=(), availability=())
+    return out
 
 
 def structure_key(model: Model) -> tuple:
     """Everything static that the compiled closed loop of ``model`` depends on."""
     s = model.scenario
+    # the schedules (rates, phases, delays) are traced inputs: only the storage they need is
+    # structure (model.capacity: delay-line entries, clone slots)
     return (
-        tuple(model.suite),
-        tuple(model.schedules),
+        tuple(_instance_structure(i) for i in model.suite),
+        tuple(model.capacity),
         model.filt.kind,
         model.mode,
         model.filt.options,  # the estimator's own options (frozen, hashable)
@@ -35,6 +50,10 @@ def structure_key(model: Model) -> tuple:
         np.asarray(model.arrays.Q).tobytes(),
         s.vehicle.params,
         tuple(sorted(s.vehicle.overrides.items())),
+        # the air: on/off, shear, turbulence, urban model (values are arrays); the filter's
+        # state dimension (14 with filter.wind = "estimate")
+        model.air,
+        int(model.arrays.P0.shape[0]),
     )
 
 
@@ -80,3 +99,24 @@ def pad_cities(cities: Sequence[Any]) -> list[Any]:
                 pad = [(0, t - s) for s, t in zip(a.shape, target, strict=True)]
                 c[name] = np.pad(a, pad, constant_values=_fill(name, a.dtype))
     return [type(cities[0])(**c) for c in out]
+
+
+def city_shapes(city: Any) -> dict[str, tuple[int, ...]]:
+    """``field -> array shape`` of a city (what :func:`pad_to` takes)."""
+    return {name: tuple(np.shape(getattr(city, name))) for name in city._fields}
+
+
+def pad_to(city: Any, shapes: dict[str, Sequence[int]]) -> Any:
+    """``city`` with each array named in ``shapes`` padded (masked entries, as
+    :func:`pad_cities`) to that shape; the shapes are at least the city's own."""
+    d = city._asdict()
+    for name, target in shapes.items():
+        a = np.asarray(d[name])
+        target = tuple(int(t) for t in target)
+        if a.ndim != len(target) or a.shape == target:
+            continue
+        if any(t < n for n, t in zip(a.shape, target, strict=True)):
+            raise ValueError(f"city.{name}: cannot pad {a.shape} to the smaller {target}")
+        pad = [(0, t - n) for n, t in zip(a.shape, target, strict=True)]
+        d[name] = np.pad(a, pad, constant_values=_fill(name, a.dtype))
+    return type(city)(**d)

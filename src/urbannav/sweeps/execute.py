@@ -105,6 +105,8 @@ def sweep(
     progress: Callable[[int, int], None] | None = None,
     on_task: Callable[[dict[str, Any]], None] | None = None,
     log: Callable[[str], None] | None = None,
+    cache: TaskCache | None = None,
+    pad: dict[int, dict[str, list[int]]] | None = None,
 ) -> xr.Dataset:
     """Run ``study`` (a :class:`Study`, a study file or its parsed mapping) and return the
     Dataset (dims: the axes, ``run``, ``time``, ``state``).
@@ -113,6 +115,9 @@ def sweep(
     else ``workers`` (a local cluster on ``host``), else this process. ``out_dir``: the study
     folder (default: a temporary one, removed after loading). ``progress(done, total)``,
     ``on_task(entry)`` after each written task, ``log(text)`` for messages (dashboard address).
+    ``cache``: built models and compiled loops of this process to reuse (in-process tasks; e.g.
+    shared by several studies). ``pad``: point number -> city array shapes to pad to (points of
+    one structure then share a compiled loop; masked, the results do not change).
     """
     import jax
 
@@ -141,6 +146,11 @@ def sweep(
     for pi, p in enumerate(st.points):
         tomls[pi] = dump_scenario(p.scenario)
         x64[pi] = x64_here or needs_x64(p.scenario)
+    from urbannav.sim.model import study_capacity
+
+    # one compiled program for the points that differ only in rates, phases and delays
+    cap = study_capacity([p.scenario for p in st.points])
+    caps = {pi: cap for pi in tomls}
     n_done = len(all_tasks) - len(todo)
     if progress is not None:
         progress(n_done, len(all_tasks))
@@ -190,9 +200,9 @@ def sweep(
         if client is not None and log is not None:
             log(f"dask scheduler {client.scheduler.address}; dashboard {client.dashboard_link}")
         if client is None:
-            _run_in_process(st, todo, tomls, x64, finished, errored)
+            _run_in_process(st, todo, tomls, x64, caps, finished, errored, cache, pad)
         else:
-            _run_on_dask(client, st, todo, tomls, x64, fp, finished, errored)
+            _run_on_dask(client, st, todo, tomls, x64, caps, fp, finished, errored, pad)
     finally:
         if own_client is not None:
             own_client.close()
@@ -236,30 +246,33 @@ def _info(worker: str, t_start: float) -> dict[str, Any]:
     return {"worker": worker, "elapsed_s": round(time.perf_counter() - t_start, 3)}
 
 
-def _run_in_process(st, todo, tomls, x64, finished, errored) -> None:
-    cache = TaskCache()
+def _run_in_process(st, todo, tomls, x64, caps, finished, errored, cache=None, pad=None) -> None:
+    cache = cache if cache is not None else TaskCache()
     here = f"{socket.gethostname()}:{os.getpid()}"
     for t in todo:
         pi, a, b = t
         t1 = time.perf_counter()
         try:
-            rec = compute_task(
-                make_payload(tomls[pi], st.points[pi].base_dir, a, b, x64[pi]), cache
+            payload = make_payload(
+                tomls[pi], st.points[pi].base_dir, a, b, x64[pi], caps[pi], (pad or {}).get(pi)
             )
+            rec = compute_task(payload, cache)
         except Exception:  # noqa: BLE001  # reported per task, the study goes on
             errored(t, traceback.format_exc())
             continue
         finished(t, rec, _info(here, t1))
 
 
-def _run_on_dask(client, st, todo, tomls, x64, fp, finished, errored) -> None:
+def _run_on_dask(client, st, todo, tomls, x64, caps, fp, finished, errored, pad=None) -> None:
     from distributed import as_completed
 
     futs = {}
     t_sub = time.perf_counter()
     for t in todo:
         pi, a, b = t
-        payload = make_payload(tomls[pi], st.points[pi].base_dir, a, b, x64[pi])
+        payload = make_payload(
+            tomls[pi], st.points[pi].base_dir, a, b, x64[pi], caps[pi], (pad or {}).get(pi)
+        )
         fut = client.submit(
             dask_task, payload, key=task_key(fp, st.points[pi].index, a), pure=False
         )

@@ -52,6 +52,21 @@ def _run_dims(study: Study, name: str) -> list[str]:
     )
 
 
+def diag_fields(study: Study) -> tuple[str, ...]:
+    """``<sensor>_<name>`` of the sensors' per-step diagnostics (e.g. GNSS satellites, HDOP)
+    over every point, in order of appearance (a point without one keeps its fill, NaN)."""
+    from urbannav.sensors.models import diagnostic_names
+    from urbannav.sim.model import build_suite
+
+    out: list[str] = []
+    for p in study.points:
+        for inst in build_suite(p.scenario):
+            for n in diagnostic_names(inst):
+                if f"{inst.name}_{n}" not in out:
+                    out.append(f"{inst.name}_{n}")
+    return tuple(out)
+
+
 def fingerprint(study: Study) -> str:
     """Hash of everything that determines the arrays (points' scenarios, axes, micro-batch)."""
     from urbannav.sim.montecarlo import MICRO_BATCH
@@ -105,6 +120,10 @@ def create(out: Path, study: Study, study_text: str, fp: str) -> None:
         else:
             arr = da.full(shape, np.nan, dtype=np.float64, chunks=chunks)
         data[name] = (dims, arr)
+    for name in diag_fields(study):
+        shape = [*shape_ax, study.runs, n_time]
+        chunks = [1] * len(shape_ax) + [cr, n_time]
+        data[name] = (_run_dims(study, name), da.full(shape, np.nan, np.float64, chunks=chunks))
     ds = xr.Dataset(data, coords=_coords(study, n_time, dt_rec))
     ds.attrs = {
         "kind": "urbannav.sweep",
@@ -191,7 +210,7 @@ def write_task(
     }
     region["run"] = slice(start, stop)
     data = {}
-    for name in RUN_FIELDS:
+    for name in (*RUN_FIELDS, *(k for k in rec if k not in RUN_FIELDS)):
         dims = _run_dims(study, name)
         arr = np.asarray(rec[name])
         arr = arr.astype(np.int8) if name in _INT_FIELDS else arr.astype(np.float64)

@@ -24,15 +24,31 @@ def task_key(fingerprint: str, index: tuple[int, ...], start: int) -> str:
     return f"urbannav-{fingerprint[:12]}-" + "-".join(str(i) for i in index) + f"-r{start}"
 
 
-def make_payload(scenario_toml: str, base_dir: str, start: int, stop: int, x64: bool) -> dict:
-    """What a worker needs for one task."""
-    return {
+def make_payload(
+    scenario_toml: str,
+    base_dir: str,
+    start: int,
+    stop: int,
+    x64: bool,
+    capacity: dict[str, tuple[int, int]] | None = None,
+    pad: dict[str, list[int]] | None = None,
+) -> dict:
+    """What a worker needs for one task. ``capacity``: per sensor, the study's delay-line
+    entries and clone slots (:func:`urbannav.sim.model.study_capacity`), so that points that
+    differ only in rates, phases and delays run one compiled program. ``pad``: array shapes to
+    pad the point's city to (:func:`urbannav.sim.runners.pad_to`), so that points of one
+    structure in different cities share one compiled program (masked: results unchanged)."""
+    out = {
         "scenario_toml": scenario_toml,
         "base_dir": base_dir,
         "start": int(start),
         "stop": int(stop),
         "x64": bool(x64),
+        "capacity": {k: [int(v[0]), int(v[1])] for k, v in (capacity or {}).items()},
     }
+    if pad:
+        out["pad"] = {k: [int(x) for x in v] for k, v in pad.items()}
+    return out
 
 
 class TaskCache:
@@ -44,16 +60,32 @@ class TaskCache:
         self.models: dict[str, Any] = {}
         self.runners: dict[bool, RunnerCache] = {}
 
-    def model(self, toml_text: str, base_dir: str, x64: bool):
+    def model(
+        self,
+        toml_text: str,
+        base_dir: str,
+        x64: bool,
+        capacity: dict | None = None,
+        pad: dict | None = None,
+    ):
         from urbannav.config import scenario_from_dict
+        from urbannav.sensors.schedule import Capacity
         from urbannav.sim.model import build_city, build_model
 
-        key = hashlib.sha256(f"{x64}|{base_dir}|{toml_text}".encode()).hexdigest()
+        cap = {k: Capacity(*v) for k, v in sorted((capacity or {}).items())}
+        pad_text = "" if not pad else repr(sorted((k, tuple(v)) for k, v in pad.items()))
+        key = f"{x64}|{base_dir}|{cap}|{pad_text}|{toml_text}"
+        key = hashlib.sha256(key.encode()).hexdigest()
         if key not in self.models:
             import tomllib
 
             s = scenario_from_dict(tomllib.loads(toml_text))
-            self.models[key] = build_model(s, city=build_city(s, base_dir))
+            city = build_city(s, base_dir)
+            if pad:
+                from urbannav.sim.runners import pad_to
+
+                city = pad_to(city, pad)
+            self.models[key] = build_model(s, city=city, capacity=cap or None)
         return self.models[key]
 
     def runner(self, model, x64: bool):
@@ -71,11 +103,23 @@ def compute_task(payload: dict, cache: TaskCache | None = None) -> dict[str, np.
     cache = cache if cache is not None else TaskCache()
     # the payload's 64-bit mode, in this thread only (the process's own setting is left alone)
     with exact_x64(payload["x64"]):
-        model = cache.model(payload["scenario_toml"], payload["base_dir"], payload["x64"])
+        model = cache.model(
+            payload["scenario_toml"],
+            payload["base_dir"],
+            payload["x64"],
+            payload.get("capacity"),
+            payload.get("pad"),
+        )
         runner = cache.runner(model, payload["x64"])
         seed = model.scenario.montecarlo.seed
         rec = compute_runs(runner, model, seed, payload["start"], payload["stop"])
-    return {k: rec[k] for k in RUN_FIELDS}
+    out = {k: rec[k] for k in RUN_FIELDS}
+    if "diag" in rec:  # the sensors' per-step diagnostics (GNSS): one array per name
+        from urbannav.sim.closed_loop import diagnostic_names
+
+        for c, (sensor, name) in enumerate(diagnostic_names(model)):
+            out[f"{sensor}_{name}"] = rec["diag"][:, :, c]
+    return out
 
 
 def dask_task(payload: dict) -> dict[str, np.ndarray]:

@@ -22,9 +22,15 @@ Body air-relative velocity ``u_r = V ca cb, v_r = V sb, w_r = V sa cb``; dynamic
 * moments with the Gamma_1..8 inertia constants of B&M Eq. 3.13.
 * position: NED velocity = R(phi, theta, psi) [u_r, v_r, w_r] + wind_ned; ``dh = -d_down``.
 
-Wind (north, east, down, m/s) is taken as steady over a step: with V_T air-relative, a steady
-uniform wind changes only the ground-track kinematics (the air-relative force equations are
-the same), so it enters through the position rates only.
+Wind (north, east, down, m/s): with V_T air-relative, a steady uniform wind changes only the
+ground-track kinematics (the air-relative force equations are the same), so it enters through
+the position rates only. A time-varying wind (gusts; Stevens & Lewis 2003 Sec. 3.7, Beard &
+McLain 2012 Sec. 4.4) also enters the air-relative force equations: with the ground velocity
+``v_g = v_r + R^T w`` in body axes, ``d v_r/dt = -omega x v_r + F/m - R^T dw/dt`` (the
+``omega x`` terms of the wind cancel), i.e. ``du, dv, dw -= R^T wind_dot_ned``; angular gusts
+``(p_g, q_g, r_g)`` (MIL-F-8785C) make the aerodynamic rate terms use the air-relative rates
+``p - p_g, q - q_g, r - r_g`` (the Euler kinematics and gyroscopic terms keep the inertial
+rates).
 """
 
 from __future__ import annotations
@@ -68,6 +74,7 @@ def _horner(z, coefs):
     return acc
 
 
+@jax.custom_jvp
 def sincos(a):
     """``(sin a, cos a)`` of a float array, elementwise, sharing one argument reduction.
 
@@ -95,6 +102,17 @@ def sincos(a):
     sin_a = jnp.where((q & 2) == 2, -sin_a, sin_a)
     cos_a = jnp.where(((q + 1) & 2) == 2, -cos_a, cos_a)
     return sin_a, cos_a
+
+
+@sincos.defjvp
+def _sincos_jvp(primals, tangents):
+    """``d sin a = cos a da``, ``d cos a = -sin a da``: the exact derivative, reusing the primal
+    values (forward-mode AD through the polynomials and selects would push every tangent through
+    the argument reduction and both kernels; the EKF's Jacobian of the RK4 step, Eq. 9, was
+    spending most of its time there, ``docs/performance.md``)."""
+    (a,), (da,) = primals, tangents
+    s, c = sincos(a)
+    return (s, c), (c * da, -s * da)
 
 
 def inertia_constants(params: AircraftParams) -> tuple:
@@ -148,13 +166,15 @@ def lift_coefficient(alpha, params: AircraftParams):
     return _cl_static(alpha, jnp.sin(alpha), jnp.cos(alpha), params)
 
 
-def derivatives(x, u, params: AircraftParams, wind_ned=None):
+def derivatives(x, u, params: AircraftParams, wind_ned=None, wind_dot_ned=None, gust_pqr=None):
     """State derivative ``x_dot = f(x, u)`` for one state ``x`` (12,) and input ``u`` (4,).
 
     Written component-wise (``x[i]`` then ``jnp.stack``) so that ``jax.vmap`` over any axis of a
     batch works, e.g. ``vmap(derivatives, in_axes=(1, None, None), out_axes=1)`` on (12, M).
-    ``wind_ned``: optional (3,) steady wind (north, east, down) in m/s; None means still air.
-    Output has the dtype of ``x`` (parameters are cast to it).
+    ``wind_ned``: optional (3,) wind (north, east, down) in m/s at the aircraft; None means
+    still air. ``wind_dot_ned``: optional (3,) its rate of change along the flight (m/s^2);
+    ``gust_pqr``: optional (3,) angular gusts ``(p_g, q_g, r_g)`` (rad/s, body axes); see the
+    module docstring. Output has the dtype of ``x`` (parameters are cast to it).
     """
     x = jnp.asarray(x)
     dt = x.dtype if jnp.issubdtype(x.dtype, jnp.floating) else jnp.result_type(float)
@@ -162,7 +182,9 @@ def derivatives(x, u, params: AircraftParams, wind_ned=None):
     u = jnp.asarray(u, dt)
     P = jax.tree.map(lambda v: jnp.asarray(v, dt), params)
     w = None if wind_ned is None else jnp.asarray(wind_ned, dt)
-    return _equations(x, u, P, w, _Ops(jnp, sincos, jax.nn.sigmoid))
+    wd = None if wind_dot_ned is None else jnp.asarray(wind_dot_ned, dt)
+    g = None if gust_pqr is None else jnp.asarray(gust_pqr, dt)
+    return _equations(x, u, P, w, _Ops(jnp, sincos, jax.nn.sigmoid), wd, g)
 
 
 def derivatives_numpy(x, u, params: AircraftParams, wind_ned=None):
@@ -177,7 +199,7 @@ def derivatives_numpy(x, u, params: AircraftParams, wind_ned=None):
     return _equations(x, u, params, w, _Ops(np, _np_sincos, _np_sigmoid))
 
 
-def _equations(x, u, P, wind_ned, ops):
+def _equations(x, u, P, wind_ned, ops, wind_dot_ned=None, gust_pqr=None):
     """Eqs. of the module docstring for state rows ``x[i]`` and inputs ``u[j]``."""
     xp = ops.xp
     sincos_ = ops.sincos
@@ -211,9 +233,14 @@ def _equations(x, u, P, wind_ned, ops):
     g1, g2, g3, g4, g5, g6, g7, g8 = inertia_constants(P)
 
     qbar = half_rho_s * V * V
-    vq_c = k_c * P.c_m * V * q
-    vp_b = k_b * P.b_m * V * p
-    vr_b = k_b * P.b_m * V * r
+    if gust_pqr is None:
+        vq_c = k_c * P.c_m * V * q
+        vp_b = k_b * P.b_m * V * p
+        vr_b = k_b * P.b_m * V * r
+    else:  # aerodynamic rate terms on the air-relative rates
+        vq_c = k_c * P.c_m * V * (q - gust_pqr[1])
+        vp_b = k_b * P.b_m * V * (p - gust_pqr[0])
+        vr_b = k_b * P.b_m * V * (r - gust_pqr[2])
 
     cl_static = _cl_static(alpha, sa, ca, P, ops)
     lift = qbar * (cl_static + P.CL_delta_e * de) + P.CL_q * vq_c
@@ -238,6 +265,14 @@ def _equations(x, u, P, wind_ned, ops):
     du = r * vb - q * wb + ax
     dv = p * wb - r * ub + ay
     dw = q * ub - p * vb + az
+    if wind_dot_ned is not None:  # - R^T dw/dt: NED -> level (psi) -> pitch -> roll
+        wd = wind_dot_ned
+        f_l = wd[0] * cpsi + wd[1] * spsi
+        e_l = -wd[0] * spsi + wd[1] * cpsi
+        wc_l = f_l * sth + wd[2] * cth
+        du = du - (f_l * cth - wd[2] * sth)
+        dv = dv - (e_l * cphi + wc_l * sphi)
+        dw = dw - (-e_l * sphi + wc_l * cphi)
 
     ca_du_sa_dw = ca * du + sa * dw
     v_dot = cb * ca_du_sa_dw + sb * dv

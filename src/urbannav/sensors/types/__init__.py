@@ -12,11 +12,19 @@ A catalogue type (``[types.NAME]`` in ``catalogue.toml``) names its model with `
   selection ``idx`` or a nonlinear ``h(x, aux)``; :mod:`urbannav.filters.interface`);
 * ``sigma_valid(inst, env, p, dtype) -> (sigma (m,), valid ())``: the 1-sigma and availability
   at the true position (``p``: :class:`~urbannav.sensors.models.NoiseParams`);
-* optionally ``resolve(inst, city) -> inst``: bind what needs the city (e.g. beacons on the
-  city's antennas).
+* optionally ``resolve(inst, city[, site]) -> inst``: bind what needs the city (e.g. beacons on
+  the city's antennas; with a ``site`` argument also where and when, :mod:`urbannav.gnss.site`);
+* optionally ``measure(inst, x_true, env, key, k, dtype) -> (z, filter_sigma, valid, aux)``: the
+  model's own acquisition at step ``k`` instead of Eq. 4's ``h(x_true) + sigma N(0, I)``
+  (``aux``: a pytree stored with the measurement and given to ``h(x, aux)``;
+  :func:`urbannav.sensors.models.acquire`);
+  (returning ``None`` selects the standard path for that instance);
+* optionally ``diagnostic_names(inst) -> tuple`` and ``diagnostics(inst, x_true, env, k, dtype)
+  -> tuple``: values recorded per step on the recording grid (``<sensor>_<name>`` in results).
 
 Models: ``table`` (Eq. 4 selection, noise by class: Tables 4-6, A1), ``optical_flow``
-(vision, Eqs. 5-6), ``range`` (ranges to fixed beacons, nonlinear).
+(vision, Eqs. 5-6), ``range`` (ranges to fixed beacons, nonlinear), ``gnss`` (satellites,
+buildings, the receiver's fix or pseudoranges; issue 13).
 """
 
 from __future__ import annotations
@@ -30,6 +38,8 @@ MODELS: dict[str, str] = {
     "table": "urbannav.sensors.types.table",
     "optical_flow": "urbannav.sensors.types.vision",
     "range": "urbannav.sensors.types.range",
+    "gnss": "urbannav.sensors.types.gnss",
+    "otdoa": "urbannav.sensors.types.lte_otdoa",
 }
 
 

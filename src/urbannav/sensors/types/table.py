@@ -143,3 +143,11 @@ def sigma_valid(inst, env, p, dtype):
     """``(sigma (m,), valid ())``: the class's row of the table and the availability mask."""
     a, s = class_index(env)
     return p.sigma_table[:, a, s], p.available[a, s]
+
+
+def ground_relative(inst) -> tuple[bool, ...]:
+    """Per component: a ground-relative speed? The ``V_T`` of a sensor that also fixes the
+    horizontal position (GPS, GPS/IMU: a speed from satellite fixes) is the ground speed; air
+    data's ``V_T`` is air-relative (urbannav.wind.ground, docs/paper-notes.md)."""
+    fixes = "x_N" in inst.states
+    return tuple(fixes and s == "V_T" for s in inst.states)

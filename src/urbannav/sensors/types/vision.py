@@ -7,7 +7,9 @@
 
 ``L`` the distance to the wall on the camera's own side (``mount``). No measurement without a
 wall in range, outside the class availability, or (``in_intersection = "drop"``) in an
-intersection. The flow measures motion relative to the walls, i.e. ground-relative.
+intersection. The flow measures motion relative to the walls, i.e. ground-relative: in still
+air ``z = V_T``; with a ``[wind]`` the engine measures the ground speed ``|v_g|``
+(:func:`ground_relative`, :mod:`urbannav.wind.ground`).
 """
 
 from __future__ import annotations
@@ -152,3 +154,9 @@ def sigma_valid(inst, env, p, dtype):
     L_safe = jnp.where(valid, L, jnp.ones_like(L))
     sigma = jnp.reshape(p.pixel_sigma * p.flow_scale * L_safe, (1,))
     return sigma, valid
+
+
+def ground_relative(inst) -> tuple[bool, ...]:
+    """The optical flow of a wall-looking camera measures motion relative to the walls: the
+    ground speed (urbannav.wind.ground; equal to ``V_T`` in still air)."""
+    return (True,) * len(inst.idx)

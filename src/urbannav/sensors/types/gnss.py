@@ -1,0 +1,328 @@
+"""A GNSS receiver that sees the city's geometry (issue 13; not in the paper, whose GPS is the
+lookup table of Table 5 by ALT/SL class, the ``gps`` type).
+
+At each acquisition step ``k`` (``t = k dt`` after the scenario's ``[montecarlo] epoch``):
+
+1. satellites: positions ``s_i(t) (ns, 3)`` in the city frame by Keplerian propagation of the
+   almanac (:func:`urbannav.gnss.orbits.sat_local`, inside the jitted step: the orbit terms are
+   ``(ns,)`` constants, so a study of any duration needs no per-step table and any chunking
+   gives the same positions);
+2. visibility at the TRUE position ``p`` (:func:`urbannav.gnss.visibility.visibility`):
+   elevation mask ``mask_deg``, line of sight against every building, sky bridge and mast;
+   ``nlos = "reflect"`` adds blocked satellites reached by a single wall bounce, with their
+   excess path ``e_i`` as range bias; up to ``max_sats`` received satellites (highest first,
+   the receiver's channels; a static shape) are used;
+3. reduced pseudoranges (float32-safe, :func:`urbannav.gnss.receiver.reduced_range`)
+   ``y_i = |s_i - p| - |s_i| + b + e_i + eps_i``, ``eps_i ~ N(0, sigma_i^2)``,
+   ``sigma_i^2 = a^2 + b_el^2 / sin(el_i)`` (RTKLIB; ``noise.pseudorange_a`` = a,
+   ``noise.pseudorange_b`` = b_el, defaults 3 m each; ``sigma_model = "constant"``:
+   ``sigma = a``), receiver clock bias ``b ~ N(0, clock_sigma_m^2)`` drawn per acquisition
+   (it cancels in both couplings);
+4. into the filter (``filter_noise.pseudorange_a/_b``: the sigma model the receiver and the
+   filter assume, default the true one):
+
+   * ``coupling = "loose"``: the receiver's weighted least-squares fix (position and clock,
+     >= 4 satellites) is a measurement of ``(x_N, x_E, h)`` with the receiver-reported
+     covariance ``R = [(G^T W G)^-1]_{pos}``; fused whitened, ``z = L^-1 p_fix``,
+     ``h(x) = L^-1 x[x_N, x_E, h]``, ``R = L L^T`` (:mod:`urbannav.gnss.coupling`); no fix
+     with fewer than 4 satellites;
+   * ``coupling = "tight"``: between-satellite single differences to the highest received
+     satellite ``r``, ``z_i = y_i - y_r``, ``h_i(x) = d_i(p) - d_r(p)`` (nonlinear, clock-free,
+     ``d_i = |s_i - p| - |s_i|``), ``R = diag(sigma_i^2) + sigma_r^2 1 1^T`` whitened; ``m =
+     max_sats`` rows, unused rows zero; valid with >= 2 satellites, so 2 or 3 still help.
+
+   The satellites, the reference and the whitening of each acquisition are its ``aux``
+   pytree, stored with the measurement in the delay line and handed to ``h(x, aux)`` at
+   arrival (delay as for every sensor, default 0.1 s; stochastic cloning unchanged).
+
+Availability: the class table (``availability``, default every class) AND the receiver's own
+rule above. Per-step diagnostics at the true state (``DIAGNOSTICS``, on the recording grid):
+received and NLOS satellites (of the ``max_sats`` used), HDOP and PDOP of the received set
+(NaN with fewer than 4), ``fix`` = 1 when the measurement would be valid.
+
+Scenario keys (``[sensors.NAME]``, ``type = "gnss"``): ``constellations`` (``["gps"]``,
+``["galileo"]`` or both; default ``["gps"]``), ``almanac`` (a YUMA/SEM file instead of the
+nominal constellations; relative paths from the working directory), ``mask_deg`` (10),
+``nlos`` (``"exclude"``), ``coupling`` (``"loose"``), ``sigma_model`` (``"rtklib"``),
+``max_sats`` (12), ``clock_sigma_m`` (100 m).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from pydantic import Field
+
+from urbannav.errors import InputError
+from urbannav.filters.interface import MeasModel
+from urbannav.gnss import coupling as _coupling
+from urbannav.gnss.almanac import combine, constellation, read_almanac
+from urbannav.gnss.frames import Origin, gps_week_tow, utc_to_gps_seconds
+from urbannav.gnss.orbits import OrbitSet, orbit_set, sat_local
+from urbannav.gnss.receiver import dop, geometry_matrix, reduced_range, sigma_el_m, wls_fix
+from urbannav.gnss.visibility import Scene, inside_building, scene_from_city, visibility
+from urbannav.sensors.types import Resolved, nested
+from urbannav.sensors.types.table import class_index
+from urbannav.states import STATE_INDEX
+
+#: the gnss sensor's scenario keys (``nlos`` and ``mask_deg`` are shared with LTE OTDOA)
+SCHEMA: dict[str, tuple[Any, Any]] = {
+    "constellations": (
+        list[Literal["gps", "galileo"]] | None,
+        Field(None, min_length=1, description='gnss: satellites, ["gps"], ["galileo"] or both'),
+    ),
+    "almanac": (
+        str | None,
+        Field(None, description="gnss: a YUMA or SEM almanac file instead of the nominal slots"),
+    ),
+    "mask_deg": (
+        float | None,
+        Field(None, ge=0.0, lt=90.0, description="gnss, lte: elevation mask (deg), default 10"),
+    ),
+    "nlos": (
+        Literal["exclude", "reflect"] | None,
+        Field(None, description='gnss, lte: blocked signals "exclude"d or single-bounce "reflect"'),
+    ),
+    "coupling": (
+        Literal["loose", "tight"] | None,
+        Field(None, description='gnss: "loose" (the receiver fix) or "tight" (pseudoranges)'),
+    ),
+    "sigma_model": (
+        Literal["rtklib", "constant"] | None,
+        Field(None, description="gnss: pseudorange sigma(el), a^2 + b^2/sin(el) or a"),
+    ),
+    "max_sats": (
+        int | None,
+        Field(None, ge=4, le=64, description="gnss: receiver channels (static shape), 12"),
+    ),
+    "clock_sigma_m": (
+        float | None,
+        Field(None, ge=0.0, le=1.0e5, description="gnss: receiver clock bias 1-sigma (m), 100"),
+    ),
+}
+FIELDS: tuple[str, ...] = tuple(SCHEMA)
+STATES = ("x_N", "x_E", "h")
+POS = tuple(STATE_INDEX[s] for s in STATES)
+NOISE_KEYS = ("pseudorange_a", "pseudorange_b")
+DIAGNOSTICS = ("sats_received", "sats_nlos", "hdop", "pdop", "fix")
+MAX_REFLECTORS = 8
+MAX_NLOS_SATS = 12
+
+
+def digest(*trees) -> str:
+    """SHA-256 of the arrays of NumPy pytrees (what a bound instance is compared by)."""
+    h = hashlib.sha256()
+    for tree in trees:
+        for leaf in jax.tree_util.tree_leaves(tree):
+            a = np.ascontiguousarray(np.asarray(leaf))
+            h.update(str((a.dtype, a.shape)).encode())
+            h.update(a.tobytes())
+    return h.hexdigest()
+
+
+@dataclass(frozen=True)
+class Bound:
+    """What :func:`resolve` binds from the city and the site (NumPy float64): the obstacle
+    scene, the orbit terms at the epoch, the origin, the clock step. Compared and hashed by
+    ``key`` (a digest of the arrays, the origin, the epoch and the step), so that studies over
+    the same city and sky share one compiled program (the arrays are closed-over constants)."""
+
+    scene: Scene = dataclasses.field(compare=False, hash=False)
+    orbits: OrbitSet = dataclasses.field(compare=False, hash=False)
+    origin: Origin
+    dt_s: float
+    epoch: str
+    key: str = ""
+
+
+@dataclass(frozen=True)
+class GnssParams:
+    """Static settings of a gnss instance (module doc); ``bound`` is set by :func:`resolve`."""
+
+    constellations: tuple[str, ...]
+    almanac: str | None
+    mask_deg: float
+    nlos: str
+    coupling: str
+    sigma_model: str
+    a_m: float
+    b_m: float
+    filter_a_m: float
+    filter_b_m: float
+    max_sats: int
+    clock_sigma_m: float
+    bound: Bound | None = None
+
+
+def _sigma(value: Any, field_: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InputError("a pseudorange sigma must be a number (m)", field=field_, value=value)
+    v = float(value)
+    if not math.isfinite(v) or v <= 0:
+        raise InputError("a pseudorange sigma must be finite and positive", field=field_, value=v)
+    return v
+
+
+def configure(cfg, d, rate_hz: float, prefix: str) -> Resolved:
+    """Settings and sigma(el) parameters; ``m = 3`` (loose) or ``max_sats`` (tight)."""
+    for which in ("noise", "filter_noise"):
+        extra = set(getattr(cfg, which)) - set(NOISE_KEYS)
+        if extra:
+            raise InputError(
+                "a gnss sensor's noise keys are pseudorange_a and pseudorange_b (m)",
+                field=f"{prefix}.{which}.{sorted(extra)[0]}",
+            )
+    a = _sigma(cfg.noise.get("pseudorange_a", d.sigma["pseudorange_a"][0, 0]),
+               f"{prefix}.noise.pseudorange_a")  # fmt: skip
+    b = _sigma(cfg.noise.get("pseudorange_b", d.sigma["pseudorange_b"][0, 0]),
+               f"{prefix}.noise.pseudorange_b")  # fmt: skip
+    fa = _sigma(cfg.filter_noise.get("pseudorange_a", a), f"{prefix}.filter_noise.pseudorange_a")
+    fb = _sigma(cfg.filter_noise.get("pseudorange_b", b), f"{prefix}.filter_noise.pseudorange_b")
+    cons = tuple(cfg.constellations or ("gps",))
+    if len(set(cons)) != len(cons):
+        raise InputError("constellations repeat", field=f"{prefix}.constellations", value=cons)
+    p = GnssParams(
+        constellations=cons,
+        almanac=cfg.almanac,
+        mask_deg=10.0 if cfg.mask_deg is None else float(cfg.mask_deg),
+        nlos=cfg.nlos or "exclude",
+        coupling=cfg.coupling or "loose",
+        sigma_model=cfg.sigma_model or "rtklib",
+        a_m=a,
+        b_m=b,
+        filter_a_m=fa,
+        filter_b_m=fb,
+        max_sats=12 if cfg.max_sats is None else int(cfg.max_sats),
+        clock_sigma_m=100.0 if cfg.clock_sigma_m is None else float(cfg.clock_sigma_m),
+    )
+    m = 3 if p.coupling == "loose" else p.max_sats
+    ones = nested([np.ones((3, 3))] * m)
+    return Resolved(STATES, POS, ones, ones, p)
+
+
+def resolve(inst, city, site=None):
+    """Bind the satellites over the city at the site's epoch, the obstacles and the clock."""
+    if site is None:
+        raise ValueError(f"sensor {inst.name}: a gnss sensor needs the site (origin, epoch)")
+    p: GnssParams = inst.extra
+    t_gps = utc_to_gps_seconds(site.epoch, field="montecarlo.epoch")
+    if p.almanac is not None:
+        path = Path(p.almanac)
+        if not path.is_file():
+            raise InputError("almanac file not found", field=f"sensors.{inst.name}.almanac",
+                             value=p.almanac)  # fmt: skip
+        try:
+            alm = read_almanac(path, near_week=gps_week_tow(t_gps)[0])
+            orb = orbit_set(alm, t_gps, file=str(path), dtype=None)
+        except InputError as ex:
+            raise InputError(ex.message, field=f"sensors.{inst.name}.almanac: {ex.field}",
+                             file=ex.file or str(path), value=ex.value) from None  # fmt: skip
+    else:
+        alm = combine(*[constellation(c, site.epoch) for c in p.constellations])
+        orb = orbit_set(alm, t_gps, dtype=None)
+    scene = scene_from_city(city, dtype=None)
+    bound = Bound(scene, orb, site.origin, float(site.dt_s), site.epoch, digest(scene, orb))
+    # tight: one row per channel, at most as many as there are satellites
+    m = 3 if p.coupling == "loose" else min(p.max_sats, int(orb.a_m.shape[0]))
+    ones = nested([np.ones((3, 3))] * m)
+    return dataclasses.replace(inst, sigma_table=ones, filter_sigma_table=ones,
+                               extra=dataclasses.replace(p, bound=bound))  # fmt: skip
+
+
+def meas_model(inst) -> MeasModel:
+    """Loose: the whitened fix; tight: whitened single differences (module doc)."""
+    if inst.extra.coupling == "loose":
+        return MeasModel(h=_coupling.loose_h)
+    return MeasModel(h=_coupling.tight_h_reduced)
+
+
+def sigma_valid(inst, env, p, dtype):
+    """The class table's availability (the receiver adds its own); sigma: the whitened 1."""
+    a, s = class_index(env)
+    return jnp.ones((inst.m,), dtype), p.available[a, s]
+
+
+def _cast(tree, dtype):
+    return type(tree)(
+        *[jnp.asarray(v, dtype) if np.issubdtype(np.asarray(v).dtype, np.floating) else
+          jnp.asarray(v) for v in tree]
+    )  # fmt: skip
+
+
+def _sky(inst, x_true, k, dtype):
+    """Satellites and what the receiver at the true position receives at step ``k``: the
+    ``max_sats`` best (received first, by elevation): ``(pos (3,), sat (ms, 3), el (ms,),
+    received (ms,), nlos (ms,), excess (ms,))``."""
+    p: GnssParams = inst.extra
+    b = p.bound
+    if b is None:
+        raise ValueError(f"sensor {inst.name}: gnss sensor not resolved with the city")
+    orb = _cast(b.orbits, dtype)
+    scene = _cast(b.scene, dtype)
+    t = jnp.asarray(k, dtype) * jnp.asarray(b.dt_s, dtype)
+    sat = sat_local(orb, t, b.origin).astype(dtype)
+    pos = jnp.asarray(x_true, dtype)[jnp.asarray(POS)]
+    vis = visibility(scene, pos, sat, mask_deg=p.mask_deg, nlos=p.nlos,
+                     max_reflectors=MAX_REFLECTORS, healthy=orb.healthy,
+                     max_nlos_sats=MAX_NLOS_SATS)  # fmt: skip
+    ms = min(p.max_sats, sat.shape[0])
+    score = jnp.where(vis.received, vis.el_rad, vis.el_rad - 10.0)
+    _, sel = jax.lax.top_k(score, ms)
+    return pos, sat[sel], vis.el_rad[sel], vis.received[sel], vis.nlos[sel], vis.excess_m[sel]
+
+
+def measure(inst, x_true, env, key, k, dtype):
+    """The acquisition at step ``k``: ``(z (m,), filter sigma (m,) ones, valid (), aux)``."""
+    p: GnssParams = inst.extra
+    pos, sat, el, rec, _, excess = _sky(inst, x_true, k, dtype)
+    k_clock, k_eps = jax.random.split(key)
+    clock = jnp.asarray(p.clock_sigma_m, dtype) * jax.random.normal(k_clock, (), dtype)
+    sig = sigma_el_m(el, p.a_m, p.b_m, p.sigma_model).astype(dtype)
+    eps = jax.random.normal(k_eps, el.shape, dtype)
+    y = reduced_range(sat, pos) + clock + excess + sig * eps
+    sig_f = sigma_el_m(el, p.filter_a_m, p.filter_b_m, p.sigma_model).astype(dtype)
+    a, s = class_index(env)
+    table_ok = jnp.asarray(inst.availability)[a, s]
+    if p.coupling == "loose":
+        fix = wls_fix(sat, y, sig_f, rec, reduced=True)
+        z, ones, valid, aux = _coupling.loose_measurement(fix)
+    else:
+        z, ones, valid, aux = _coupling.tight_measurement(sat, y, sig_f, rec, el)
+    return z.astype(dtype), ones.astype(dtype), valid & table_ok, aux
+
+
+def diagnostic_names(inst) -> tuple[str, ...]:
+    """The per-step diagnostics this sensor records (module doc)."""
+    return DIAGNOSTICS
+
+
+def diagnostics(inst, x_true, env, k, dtype):
+    """``DIAGNOSTICS`` at the true state at step ``k`` (module doc), as a tuple."""
+    p: GnssParams = inst.extra
+    pos, sat, _, rec, nlos, _ = _sky(inst, x_true, k, dtype)
+    n = jnp.sum(rec)
+    d = dop(geometry_matrix(sat, pos), rec)
+    nan = jnp.asarray(jnp.nan, dtype)
+    need = 4 if p.coupling == "loose" else 2
+    return (
+        n.astype(dtype),
+        jnp.sum(nlos & rec).astype(dtype),
+        jnp.where(n >= 4, d.hdop, nan),
+        jnp.where(n >= 4, d.pdop, nan),
+        (n >= need).astype(dtype),
+    )
+
+
+def inside(bound_scene: Scene, points) -> np.ndarray:
+    """Whether each of ``points (n, 3)`` lies inside a building (set-up helper)."""
+    dtype = jnp.result_type(float)
+    sc = _cast(bound_scene, dtype)
+    return np.asarray(jax.vmap(lambda q: inside_building(sc, q))(jnp.asarray(points, dtype)))
