@@ -37,7 +37,9 @@ def ac():
 
 def guidance(**kw):
     g = {"profile": "route", "alt_m": 50.0, "airspeed_mps": 30.0, "bank_max_deg": 50.0, **kw}
-    return scenario_from_dict({"city": {"preset": "realistic"}, "guidance": g}).guidance
+    # an explicit duration: the tests plan the route themselves (route_in_city)
+    sc = {"city": {"preset": "realistic"}, "guidance": g, "montecarlo": {"duration_s": 10.0}}
+    return scenario_from_dict(sc).guidance
 
 
 def independent_corridor(city):
