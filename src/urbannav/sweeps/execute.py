@@ -278,8 +278,14 @@ def _run_on_dask(client, st, todo, tomls, x64, caps, fp, finished, errored, pad=
         )
         futs[fut.key] = (fut, t)
     try:
-        for fut in as_completed([f for f, _ in futs.values()]):
+        pending = as_completed([f for f, _ in futs.values()])
+        for fut in pending:
             _, t = futs[fut.key]
+            if fut.status not in ("finished", "error", "cancelled"):
+                # its result was lost with a worker after it completed ("lost"/"pending"):
+                # the scheduler recomputes it; wait for it again instead of calling it failed
+                pending.add(fut)
+                continue
             if fut.status == "finished":
                 try:
                     rec = fut.result()
