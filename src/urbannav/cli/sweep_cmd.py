@@ -7,14 +7,6 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
 
 from urbannav.errors import InputError
 
@@ -81,30 +73,9 @@ def register(app: typer.Typer) -> None:
                 field="-o",
                 value=str(out),
             )
-        with Progress(
-            TextColumn("[bold]{task.description}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TextColumn("tasks"),
-            TextColumn("{task.fields[rate]}"),
-            TimeElapsedColumn(),
-            TimeRemainingColumn(),
-            console=console,
-        ) as prog:
-            bar = prog.add_task(st.spec.name or study.stem, total=n_tasks, rate="")
-            first: list[int] = []
+        from urbannav.cli.progress import task_progress
 
-            def progress(done: int, total: int) -> None:
-                if not first:
-                    first.append(done)
-                el = prog.tasks[bar].elapsed or 1e-9
-                prog.update(
-                    bar,
-                    completed=done,
-                    total=total,
-                    rate=f"{(done - first[0]) * 60 / el:.1f} tasks/min",
-                )
-
+        with task_progress(console, st.spec.name or study.stem) as progress:
             ds = sweep(
                 st,
                 out_dir=out,
