@@ -132,8 +132,12 @@ def _check(sensors, mode, nx):
 
 def step_keys(key, n_sensors: int) -> jax.Array:
     """``(1 + n_sensors, 2)`` keys of one filter step (``urbannav.sim.streams``): ``[0]`` the
-    predict's (ENKF: ``N(0, Q)`` per member), ``[1 + s]`` sensor ``s``'s analysis (ENKF: its
-    perturbed observations, Eqs. B1-B2)."""
+    predict's (ENKF: ``N(0, Q)`` per member), ``[1 + j]`` the ``j``-th analysis key (ENKF: the
+    perturbed observations of Eqs. B1-B2 of the sensor whose key index is ``j``).
+
+    JAX's partitionable Threefry split (``jax_threefry_partitionable``, on by default) makes
+    ``split(key, n)[j]`` independent of ``n``, so a key index keeps its key when sensors are
+    added behind it (``urbannav.sim.streams.analysis_key_index``)."""
     return jax.random.split(key, 1 + n_sensors)
 
 
@@ -207,14 +211,20 @@ def make_filter(
         x0 = jnp.asarray(x0)
         return est.init(key, x0, jnp.asarray(P0, x0.dtype), total)
 
-    def step(fstate, u, k, arrivals, key, schedules=None):
+    def step(fstate, u, k, arrivals, key, schedules=None, key_index=None):
         """``schedules``: per sensor, the :class:`~urbannav.sensors.schedule.Schedule` as
-        (traced) values, when a study varies them in one program; default the static ones."""
+        (traced) values, when a study varies them in one program; default the static ones.
+        ``key_index``: ``(n_sensors,)`` int, the analysis key of each sensor (traced;
+        :func:`urbannav.sim.streams.analysis_key_index`); default the sensor's position."""
         if len(arrivals) != len(sensors):
             raise ValueError(f"expected {len(sensors)} arrivals, got {len(arrivals)}")
         if schedules is None:
             schedules = tuple(s.schedule for s in sensors)
         keys = step_keys(key, len(sensors))
+        if key_index is None:
+            analysis_keys = [keys[1 + i] for i in range(len(sensors))]
+        else:
+            analysis_keys = [keys[1 + key_index[i]] for i in range(len(sensors))]
         fstate = est.predict(fstate, u, f_step, Q, keys[0])
         dtype = est.mean_std(fstate)[0].dtype
         nan = jnp.asarray(jnp.nan, dtype)
@@ -233,7 +243,14 @@ def make_filter(
                 slot = None
 
             def fuse(
-                fs, z=z, sigma=sigma, valid=valid, kk=keys[1 + i], slot=slot, mm=models[i], aux=aux
+                fs,
+                z=z,
+                sigma=sigma,
+                valid=valid,
+                kk=analysis_keys[i],
+                slot=slot,
+                mm=models[i],
+                aux=aux,
             ):
                 if slot is not None:  # a slot never filled (acquired before the start) is skipped
                     valid = jnp.logical_and(valid, est.occupied(fs)[slot])

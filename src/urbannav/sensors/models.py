@@ -17,6 +17,7 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from urbannav.sensors import noise as _noise
 from urbannav.sensors import schedule as _schedule
@@ -152,6 +153,17 @@ def acquire(inst, x_true, env: Env, key, k, dtype, params=None, filter_params=No
         return out
     meas = measure(inst, x_true, env, key, params)
     return meas.z, filter_sigma(inst, env, dtype, filter_params), meas.valid, ()
+
+
+def never_available(inst) -> bool:
+    """Whether ``inst`` can never deliver a measurement: it acquires through :func:`measure`
+    (no hook of its own) and its availability table (Tables 5-6 by ALT/SL class) is false in
+    every class. Such a sensor takes its analysis key behind the others
+    (:func:`urbannav.sim.streams.analysis_key_index`), so that it changes no other draw."""
+    table = getattr(inst, "availability", None)
+    if table is None or own_acquisition(inst):
+        return False
+    return not bool(np.any(np.asarray(table, dtype=bool)))
 
 
 def own_acquisition(inst) -> bool:

@@ -253,6 +253,7 @@ def make_run(model: Model, *, record_gain: bool = False):
                 tuple(arrivals),
                 streams.step_key(k_filt, k1),
                 schedules=traced_schedules,
+                key_index=arrays.sensor_keys,
             )
             nis_sum, nis_cnt = c.nis_sum, c.nis_count
             if n_s:

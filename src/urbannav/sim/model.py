@@ -22,11 +22,13 @@ from urbannav.config import Scenario
 from urbannav.errors import InputError
 from urbannav.filters.fusion import Filter, FusedSensor, make_filter
 from urbannav.gnss.site import site_for
+from urbannav.sensors.models import never_available
 from urbannav.sensors.schedule import Capacity, pad_capacity, without_delay
 from urbannav.sensors.schedule import as_array as sched_as_array
 from urbannav.sensors.schedule import capacity as sched_capacity
 from urbannav.sensors.suite import SensorConfig, needs_city, resolve_suite
 from urbannav.sensors.suite import build_suite as _build
+from urbannav.sim import streams
 from urbannav.states import N_STATES
 from urbannav.vehicle import guidance, integrate
 from urbannav.vehicle.dynamics import derivatives
@@ -62,6 +64,9 @@ class Arrays(NamedTuple):
     noise: Any = None
     #: the air (urbannav.wind.field.AirArrays) of a scenario with ``[wind]``; None: still air
     air: Any = None
+    #: (n_sensors,) int32 analysis-key index of each sensor (traced;
+    #: :func:`urbannav.sim.streams.analysis_key_index`); None: the sensor's position
+    sensor_keys: Any = None
 
 
 class Model(NamedTuple):
@@ -314,6 +319,9 @@ def build_model(
         schedules=jnp.asarray(sched_as_array(schedules)),
         noise=tuple((inst.params(dtype), inst.params(dtype, filter=True)) for inst in suite),
         air=None if air is None else air[1],
+        sensor_keys=jnp.asarray(
+            streams.analysis_key_index([never_available(inst) for inst in suite]), jnp.int32
+        ),
     )
     return Model(
         scenario,

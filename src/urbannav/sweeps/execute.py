@@ -128,6 +128,10 @@ def sweep(
     if workers is not None and workers < 1:  # before the folder is created
         raise InputError("must be at least 1", field="--workers", value=workers)
     st, text = _as_study(study, runs)
+    if pad is None and st.spec.share_suites:  # one suite: the cities padded to one shape too
+        from urbannav.sweeps.share import city_padding
+
+        pad = city_padding(st)
     if st.full and cache is None:  # its finalize needs the point's model: built once, here
         cache = TaskCache()
     fp = store.fingerprint(st)

@@ -8,6 +8,8 @@ A study is a TOML file::
     seed = 2016                               # montecarlo.seed of every point
     chunk_runs = 25                           # runs per task (the unit of work and of resume)
     set = ["filter.particles=250"]            # overrides applied to every point
+    share_suites = false                      # true: one program for points whose sensors
+                                              # differ (urbannav.sweeps.share)
 
     [[axes]]                                  # one field, a list of values
     name = "filter"
@@ -127,6 +129,12 @@ class StudySpec(BaseModel):
     seed: int | None = Field(None, ge=0)
     chunk_runs: int | None = Field(None, ge=1, description="runs per task")
     set: list[str] = Field(default_factory=list, description="overrides for every point")
+    share_suites: bool = Field(
+        False,
+        description="give every point the union of the study's sensors (the missing ones never "
+        "available) so that points with different suites share one compiled program "
+        "(urbannav.sweeps.share)",
+    )
     axes: list[Axis] = Field(..., min_length=1)
 
     @model_validator(mode="after")
@@ -321,6 +329,12 @@ def study_from_dict(
             ) from None
         points.append(Point(idx, labels, s, str(base_path.parent)))
     _check_common(points, file)
+    if spec.share_suites:
+        from urbannav.sweeps.share import share_suites
+
+        shared = share_suites([p.scenario for p in points])
+        for p, sc in zip(points, shared, strict=True):
+            p.scenario = sc
     return Study(spec, file, points)
 
 
