@@ -89,13 +89,31 @@ def _res(z, params, V, gamma, h, psi, q, adot, qdot):
 _jac = jax.jit(jax.jacfwd(_res))
 
 
+#: the residual of a found trim, compiled once (eager evaluation of the model op by op cost
+#: ~25 ms per trim: most of a sinusoid plan's 192 trims)
+_residual = jax.jit(trim_residual)
+
+
+@jax.jit
+def _lift_curve_max(params: AircraftParams):
+    """``(alpha at CL_max, CL_max)`` of the blended static lift curve on 20001 points of
+    ``0 <= alpha <= pi/2`` (compiled once per dtype)."""
+    a = jnp.linspace(0.0, math.pi / 2, 20001)
+    cl = lift_coefficient(a, params)
+    i = jnp.argmax(cl)
+    return a[i], cl[i]
+
+
+def _lift_max(params: AircraftParams) -> tuple[float, float]:
+    with jax.enable_x64(True):
+        a, cl = _lift_curve_max(jax.tree.map(float, params))
+    return float(a), float(cl)
+
+
 def stall_speed_mps(params: AircraftParams, gamma_rad: float = 0.0) -> float:
     """Estimated 1-g stall speed ``sqrt(2 m g cos(gamma) / (rho S CL_max))`` (m/s), with
     CL_max the maximum of the blended static lift curve over 0 < alpha < pi/2."""
-    with jax.enable_x64(True):
-        a = np.linspace(0.0, math.pi / 2, 20001)
-        cl = np.asarray(lift_coefficient(jnp.asarray(a), params))
-    cl_max = float(cl.max())
+    cl_max = _lift_max(params)[1]
     return math.sqrt(
         2.0
         * params.mass_kg
@@ -106,10 +124,7 @@ def stall_speed_mps(params: AircraftParams, gamma_rad: float = 0.0) -> float:
 
 
 def _alpha_stall(params: AircraftParams) -> float:
-    with jax.enable_x64(True):
-        a = np.linspace(0.0, math.pi / 2, 20001)
-        cl = np.asarray(lift_coefficient(jnp.asarray(a), params))
-    return float(a[int(np.argmax(cl))])
+    return _lift_max(params)[0]
 
 
 def trim(
@@ -186,11 +201,11 @@ def trim(
         x, u = _assemble(jnp.asarray(z), *args[:5])
         x = np.asarray(x, dtype=np.float64)
         u = np.asarray(u, dtype=np.float64)
-        resid = float(np.max(np.abs(np.asarray(trim_residual(p64, x, u, gamma, *args[4:])))))
+        resid = float(np.max(np.abs(np.asarray(_residual(p64, x, u, gamma, *args[4:])))))
 
     where = f"V = {V:g} m/s, gamma = {math.degrees(gamma):g} deg"
-    v_stall = stall_speed_mps(params, gamma)
     if not np.all(np.isfinite(z)) or resid > TRIM_TOL:
+        v_stall = stall_speed_mps(params, gamma)
         if V < 1.05 * v_stall:
             raise InputError(
                 f"no trim at {where}: below the stall speed (about {v_stall:.1f} m/s)",
@@ -205,7 +220,7 @@ def trim(
     if z[0] >= _alpha_stall(params) or z[0] <= -_alpha_stall(params):
         raise InputError(
             f"no trim at {where}: alpha = {z[0]:.3f} rad is past stall; below the stall "
-            f"speed (about {v_stall:.1f} m/s)",
+            f"speed (about {stall_speed_mps(params, gamma):.1f} m/s)",
             field="trim.airspeed_mps",
             value=V,
         )
