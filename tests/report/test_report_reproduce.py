@@ -131,9 +131,14 @@ def test_resume_of_a_folder_that_is_not_a_reproduction_is_refused(tmp_path, caps
     assert [p.name for p in (tmp_path / "other").iterdir()] == ["keep.txt"]
 
 
-def test_matrix_studies_express_the_paper_matrix_and_its_brackets(tmp_path):
+def test_matrix_studies_express_the_paper_matrix_and_its_brackets(tmp_path, monkeypatch):
     sc = paper.SCALES["paper"]
-    inputs = paper.write_inputs(tmp_path)
+    # a relative output folder, as the README's `urbannav reproduce` (-o results/reproduce)
+    monkeypatch.chdir(tmp_path)
+    rel = Path("rep")
+    rel.mkdir()
+    inputs = paper.write_inputs(rel)
+    assert all(p.is_absolute() and p.is_file() for p in inputs.values())
     studies = paper.matrix_studies(sc, inputs)
     assert list(studies) == [*paper.COLUMNS, *paper.BRACKETS]
     from urbannav.sweeps.study import study_from_dict
@@ -142,16 +147,22 @@ def test_matrix_studies_express_the_paper_matrix_and_its_brackets(tmp_path):
     assert [p.labels["test"] for p in st.points] == list(paper.BRACKET_ROWS)
     f = st.points[0].scenario.filter
     assert (f.kind, f.enkf_variant, f.localization) == ("enkf", "exact-r", "position")
-    assert st.runs == 500 and st.points[0].scenario.filter.particles == 1000
+    assert st.runs == 100 and st.points[0].scenario.filter.particles == 1000  # bracket_runs
     st = study_from_dict(studies["ekf_delay"], base_dir=tmp_path)
     assert [p.labels["test"] for p in st.points] == list(paper.MATRIX_ROWS)
     c75 = st.points[-1].scenario
     assert c75.guidance.profile == "centreline" and c75.name == "constant75"
     ukf = study_from_dict(studies["ukf_delay"], base_dir=tmp_path)
-    assert ukf.points[0].scenario.filter.kind == "ukf" and ukf.runs == 500
+    assert ukf.points[0].scenario.filter.kind == "ukf" and ukf.runs == 100
+    assert study_from_dict(studies["enkf_delay"], base_dir=rel).runs == 500
     # quick: the paper's 1000 members, Appendix B over the full 20 s
     q = paper.SCALES["quick"]
     assert q.particles == 1000 and q.gain_duration_s == 20.0 and q.duration_s == 20.0
     qs = paper.matrix_studies(q, inputs)
     assert qs["ekf_delay"]["axes"][0]["labels"] == list(paper.MATRIX_ROWS)
     assert qs["enkf_delay"]["axes"][0]["labels"] == ["test1", "test2", "test3", "test4"]
+    # quick: one sensor suite per column (urbannav.sweeps.share), the paper scale keeps each
+    # test's own (the masked sensors would cost execution at 500 runs)
+    quick = study_from_dict(qs["ekf_delay"], base_dir=rel)
+    assert len({tuple(sorted(p.scenario.sensors)) for p in quick.points}) == 1
+    assert len({tuple(sorted(p.scenario.sensors)) for p in st.points}) == 4

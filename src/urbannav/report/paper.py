@@ -112,18 +112,57 @@ class Scale(NamedTuple):
     table_rows_only: bool = False
     #: the paper's columns run (all but in tests)
     paper_columns: tuple[str, ...] = tuple(COLUMNS)
+    #: one compiled program per column: the rows' different sensor suites made one (the
+    #: missing sensors never available, urbannav.sweeps.share); for the compile-bound scales
+    share_suites: bool = False
+    #: runs of the bracket columns (0: as the paper's columns). The paper scale runs them at
+    #: 100: 12 ENKF studies of 500 runs x 1000 members would add ~100 min on 2 cores, and
+    #: 100 runs resolve the RMS to ~6 % (se ~ RMS / sqrt(2 n)), enough to see which variant
+    #: the paper's ENKF numbers resemble
+    bracket_runs: int = 0
 
 
 SCALES = {
     #: the paper's 1000 members and Appendix B's full 20 s, with fewer runs
     "quick": Scale(
-        "quick", 16, 8, 1000, 8, (500, 1000), 20.0, threads=2, chunk_runs=8, table_rows_only=True
+        "quick",
+        16,
+        8,
+        1000,
+        8,
+        (500, 1000),
+        20.0,
+        threads=2,
+        chunk_runs=8,
+        table_rows_only=True,
+        share_suites=True,
     ),
     "paper": Scale(
-        "paper", 500, 500, 1000, 100, (500, 1000, 5000, 10000), 20.0, brackets=True, chunk_runs=64
+        "paper",
+        500,
+        500,
+        1000,
+        100,
+        (500, 1000, 5000, 10000),
+        20.0,
+        brackets=True,
+        chunk_runs=64,
+        bracket_runs=100,
     ),
     #: the whole pipeline in seconds of flight, for tests (not a reproduction)
-    "smoke": Scale("smoke", 8, 8, 20, 8, (20, 40), 0.5, duration_s=2.0, threads=2, chunk_runs=8),
+    "smoke": Scale(
+        "smoke",
+        8,
+        8,
+        20,
+        8,
+        (20, 40),
+        0.5,
+        duration_s=2.0,
+        threads=2,
+        chunk_runs=8,
+        share_suites=True,
+    ),
     #: the pipeline in half a second of flight of test 1 only, no Appendix B: for tests of the
     #: execution path (executors, resume, report.html), not a reproduction
     "tiny": Scale(
@@ -165,6 +204,8 @@ def columns_of(sc: Scale) -> tuple[str, ...]:
 
 
 def _runs(col: str, sc: Scale) -> int:
+    if col in BRACKETS and sc.bracket_runs:
+        return sc.bracket_runs
     return sc.enkf_runs if COLUMN_SPECS[col].ensemble else sc.ekf_runs
 
 
@@ -203,7 +244,7 @@ def write_inputs(out: Path) -> dict[str, Path]:
     sdir = scenario_dir()
     files = {t: sdir / f"{t}.toml" for t in TESTS}
     (out / "inputs").mkdir(exist_ok=True)
-    c75 = out / "inputs" / "constant75.toml"
+    c75 = (out / "inputs" / "constant75.toml").absolute()  # a relative -o stays valid
     text = dump_scenario(constant_reference(files["test5"]))
     if not c75.exists() or c75.read_text() != text:
         c75.write_text(text)
@@ -229,6 +270,7 @@ def matrix_studies(sc: Scale, inputs: dict[str, Path]) -> dict[str, dict[str, An
             "runs": runs,
             "chunk_runs": min(sc.chunk_runs, runs),
             "set": _common_sets(col, sc),
+            "share_suites": sc.share_suites,
             "axes": [
                 {
                     "name": "test",
@@ -239,36 +281,6 @@ def matrix_studies(sc: Scale, inputs: dict[str, Path]) -> dict[str, dict[str, An
             ],
         }
     return studies
-
-
-def city_padding(study) -> dict[int, dict[str, list[int]]]:
-    """Point -> city array shapes: the points whose sensor suites agree get their cities padded
-    to common shapes, so that they share one compiled closed loop per column (tests 3, 5, 6
-    and the reference), as before the sweeps engine. Masked padding: results unchanged."""
-    from urbannav.sim.model import build_city, build_suite
-    from urbannav.sim.runners import city_shapes
-
-    groups: dict[str, list[int]] = {}
-    for pi, p in enumerate(study.points):
-        suite = build_suite(p.scenario)
-        key = repr([(i.name, tuple(i.idx)) for i in suite])
-        groups.setdefault(key, []).append(pi)
-    pad: dict[int, dict[str, list[int]]] = {}
-    for members in groups.values():
-        if len(members) < 2:
-            continue
-        shapes = [
-            city_shapes(build_city(study.points[pi].scenario, study.points[pi].base_dir))
-            for pi in members
-        ]
-        target = {}
-        for name in shapes[0]:
-            dims = [s[name] for s in shapes]
-            if len({len(d) for d in dims}) == 1:
-                target[name] = [max(d[i] for d in dims) for i in range(len(dims[0]))]
-        for pi in members:
-            pad[pi] = target
-    return pad
 
 
 # --------------------------------------------------------------------------- the folder
@@ -453,6 +465,7 @@ def open_client(workers: int | None, scheduler: str | None, log) -> tuple[Any, l
 
 def _run_all(sc: Scale, out: Path, save_timing, log, progress, client):
     from urbannav.sweeps.execute import sweep
+    from urbannav.sweeps.share import city_padding
     from urbannav.sweeps.study import study_from_dict
     from urbannav.sweeps.tasks import TaskCache
 
@@ -668,7 +681,8 @@ def _write_outputs(sc: Scale, out: Path, results, gain, log) -> None:
 def _report_header(sc: Scale) -> str:
     t9 = (Path("table9.md"), Path("table10.md"))
     brackets = (
-        " Bracket columns beside the paper's ENKF: exact-R, localised, both, and the UKF."
+        " Bracket columns beside the paper's ENKF: exact-R, localised, both, and the UKF"
+        f" ({sc.bracket_runs or sc.enkf_runs} runs, tests 1-4)."
         if sc.brackets
         else ""
     )
