@@ -1,7 +1,7 @@
 """Tables and figures of the transitions study (``studies/transitions.toml``) for docs/.
 
     python studies/transitions_answer.py results/transitions [--figures docs/figures]
-        [--baseline results/transitions_table_only]
+        [--baseline results/transitions_table_gps]   # studies/transitions_table_gps.toml
 
 Prints, per path, GPS model and filter: the final (t = 20 s) horizontal RMS error (over the
 runs) with its Monte Carlo standard error, the fraction of the flight with a fix, the mean
@@ -126,7 +126,8 @@ def main() -> None:
     timings(Path(a.result))
     if a.baseline:
         b = open_result(a.baseline)
-        eb = float(b.attrs.get("elapsed_s", np.nan))
+        bman = json.loads((Path(a.baseline) / "manifest.json").read_text())
+        eb = float(b.attrs.get("elapsed_s", bman.get("elapsed_s", np.nan)))
         print(f"table-only study elapsed: {eb:.0f} s; ratio {el / eb:.2f}")
     if a.figures:
         figures(ds, Path(a.figures))
