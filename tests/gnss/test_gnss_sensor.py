@@ -54,8 +54,10 @@ def test_open_sky_sensor_all_above_mask_and_rms_is_sigma_hdop():
     z, sig, valid, aux = acquisitions(inst, x, k, 8000)
     assert bool(np.all(valid)) and np.allclose(sig, 1.0)
     # the fix from the whitened measurement: p = L z
+    # the loose fix in the first 3 of the receiver's rows (the others carry nothing)
+    assert np.all(np.asarray(z)[:, 3:] == 0) and np.all(np.asarray(aux.rows)[:, :3])
     L = np.linalg.inv(np.asarray(aux.L_inv[0]))
-    fix = np.einsum("ij,nj->ni", L, np.asarray(z))
+    fix = np.einsum("ij,nj->ni", L, np.asarray(z))[:, :3]
     err = fix - np.array([0.0, 0.0, 100.0])
     rms = math.sqrt(np.mean(np.sum(err[:, :2] ** 2, -1)))
     # independent NumPy: satellites above the 10 deg mask, HDOP from (G^T G)^-1

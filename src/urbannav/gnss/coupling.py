@@ -82,3 +82,67 @@ def tight_h_reduced(x, aux: TightAux):
     p = x[jnp.asarray(POS_IDX)]
     d = reduced_range(aux.sat_m, p)
     return aux.L_inv @ jnp.where(aux.rows, d - d[aux.ref], 0.0)
+
+
+class GnssAux(NamedTuple):
+    """What one GNSS acquisition hands to :func:`gnss_h`, for either coupling (``m`` rows):
+    the satellites, the reference and the differences used (tight), the whitening ``L^-1``
+    and ``tight``, the coupling as a (traced) bool. Loose: ``rows`` = the three position rows,
+    ``L_inv = blockdiag(L^-1, I)``. One pytree for both, so that the coupling is traced data
+    of one compiled program (issue 13)."""
+
+    sat_m: jnp.ndarray  # (m, 3) local satellite positions
+    ref: jnp.ndarray  # () int, reference satellite (tight)
+    rows: jnp.ndarray  # (m,) bool, rows that carry information
+    L_inv: jnp.ndarray  # (m, m)
+    tight: jnp.ndarray  # () bool
+
+
+def _pad_rows(sat, m: int):
+    """``sat (ms, 3)`` padded to ``(m, 3)`` with copies of the first satellite (rows unused)."""
+    ms = sat.shape[0]
+    if ms >= m:
+        return sat
+    return jnp.concatenate([sat, jnp.broadcast_to(sat[:1], (m - ms, 3))], axis=0)
+
+
+def loose_rows(fix: Fix, sat, m: int):
+    """:func:`loose_measurement` in ``m >= 3`` rows: ``(z_w (m,), ones (m,), valid (), GnssAux)``
+    with rows 3.. zero in ``z`` and ``h`` and unit, uncorrelated noise (no information)."""
+    z3, _, valid, aux = loose_measurement(fix)
+    dt = z3.dtype
+    L_inv = jnp.eye(m, dtype=dt).at[:3, :3].set(aux.L_inv)
+    z = jnp.zeros(m, dt).at[:3].set(z3)
+    rows = jnp.arange(m) < 3
+    out = GnssAux(_pad_rows(sat, m), jnp.asarray(0, jnp.int32), rows, L_inv,
+                  jnp.asarray(False))  # fmt: skip
+    return z, jnp.ones(m, dt), valid, out
+
+
+def tight_rows(sat, rho, sigma_m, received, el_rad, m: int):
+    """:func:`tight_measurement` of ``ms <= m`` satellites in ``m`` rows (padded rows unused):
+    ``(z_w (m,), ones (m,), valid (), GnssAux)``."""
+    ms = rho.shape[0]
+    if ms < m:
+        pad = m - ms
+        sat = _pad_rows(sat, m)
+        rho = jnp.concatenate([rho, jnp.zeros(pad, rho.dtype)])
+        sigma_m = jnp.concatenate([jnp.asarray(sigma_m, rho.dtype), jnp.ones(pad, rho.dtype)])
+        received = jnp.concatenate([received, jnp.zeros(pad, bool)])
+        el_rad = jnp.concatenate([el_rad, jnp.full(pad, -jnp.pi, el_rad.dtype)])
+    z, ones, valid, aux = tight_measurement(sat, rho, sigma_m, received, el_rad)
+    out = GnssAux(aux.sat_m, aux.ref.astype(jnp.int32), aux.rows, aux.L_inv, jnp.asarray(True))
+    return z, ones, valid, out
+
+
+def gnss_h(x, aux: GnssAux):
+    """Whitened GNSS measurement function ``(m,)`` of one state ``x (nx,)`` for either coupling:
+    loose ``L^-1 [x_N, x_E, h, 0, ...]``, tight ``L^-1 (d_i - d_r)`` on the used rows with
+    reduced ranges ``d_i = |s_i - p| - |s_i|`` (:func:`tight_h_reduced`), selected by
+    ``aux.tight`` (both are evaluated: a select under ``vmap``; the tight one is ``m`` norms)."""
+    p = x[jnp.asarray(POS_IDX)]
+    m = aux.rows.shape[0]
+    d = reduced_range(aux.sat_m, p)
+    diff = jnp.where(aux.rows, d - d[aux.ref], 0.0)
+    pos = jnp.zeros(m, p.dtype).at[:3].set(p)
+    return aux.L_inv @ jnp.where(aux.tight, diff, pos)

@@ -285,12 +285,18 @@ def visibility(scene: Scene, pos, sat, *, mask_deg: float = 10.0, nlos: str = "e
 
     ``nlos = "exclude"``: only line-of-sight satellites are received; ``"reflect"``: a blocked
     satellite whose reflection reaches the receiver is received with ``excess_m`` of extra
-    range. ``healthy (ns,)`` bool masks unusable satellites. The reflection search runs for
+    range. ``nlos`` may also be a (traced) bool ``()``, True for ``"reflect"`` (the engine's
+    traced option: one program for both; the reflection search then sits in a ``lax.cond``,
+    done only where it is True when the flag is not batched); ``mask_deg`` may be traced.
+    ``healthy (ns,)`` bool masks unusable satellites. The reflection search runs for
     at most ``max_nlos_sats`` blocked satellites above the mask, the highest first (static
     shapes; a lower one beyond that count counts as not received; ``None``: all). For batches use
     :func:`visibility_batch` (or ``vmap`` this).
     """
-    check_options(nlos, mask_deg, max_reflectors)
+    if isinstance(nlos, str):
+        check_options(nlos, mask_deg if _concrete(mask_deg) else 10.0, max_reflectors)
+    elif max_reflectors is not None:
+        check_options("exclude", mask_deg if _concrete(mask_deg) else 10.0, max_reflectors)
     los_vec = sat - pos[None, :]
     rng = jnp.linalg.norm(los_vec, axis=-1)
     u = los_vec / rng[:, None]
@@ -300,7 +306,8 @@ def visibility(scene: Scene, pos, sat, *, mask_deg: float = 10.0, nlos: str = "e
         above &= jnp.asarray(healthy)
     inside = inside_building(scene, pos)
     los = jax.vmap(lambda uu: ray_clear(scene, pos, uu))(u) & above & ~inside
-    if nlos == "reflect":
+
+    def reflected():
         blocked = above & ~los & ~inside
         ns = u.shape[0]
         m = ns if max_nlos_sats is None else min(int(max_nlos_sats), ns)
@@ -309,10 +316,22 @@ def visibility(scene: Scene, pos, sat, *, mask_deg: float = 10.0, nlos: str = "e
         ok = ref.ok & blocked[sel]
         nl = jnp.zeros(ns, bool).at[sel].set(ok)
         excess = jnp.zeros_like(rng).at[sel].set(jnp.where(ok, ref.excess_m, 0.0))
-    else:
-        nl = jnp.zeros_like(los)
-        excess = jnp.zeros_like(rng)
+        return nl, excess
+
+    def direct_only():
+        return jnp.zeros_like(los), jnp.zeros_like(rng)
+
+    if isinstance(nlos, str):  # static choice
+        nl, excess = reflected() if nlos == "reflect" else direct_only()
+    else:  # traced: one program for both options
+        nl, excess = jax.lax.cond(jnp.asarray(nlos, bool), reflected, direct_only)
     return Visibility(az, el, above, los, nl, excess, los | nl, inside)
+
+
+def _concrete(x) -> bool:
+    """Whether ``x`` is a set-up value (a Python or NumPy number) rather than an engine input
+    (a JAX array, checked where it was configured)."""
+    return isinstance(x, int | float | np.number)
 
 
 def visibility_batch(scene: Scene, pos, sat, *, mask_deg: float = 10.0, nlos: str = "exclude",

@@ -134,13 +134,24 @@ def _hook(inst, name: str):
     return getattr(_types.module(inst.model), name, None)
 
 
+def _own_params(inst, dtype, params, filter_params):
+    """The true and filter :class:`NoiseParams` for a model's own hooks (default the
+    instance's own, as arrays of ``dtype``)."""
+    if params is None:
+        params = inst.params(dtype)
+    if filter_params is None:
+        filter_params = inst.params(dtype, filter=True)
+    return params, filter_params
+
+
 def acquire(inst, x_true, env: Env, key, k, dtype, params=None, filter_params=None):
     """What sensor ``inst`` stores in its delay line at acquisition step ``k`` (the engine's
     stage 4): ``(z (m,), filter_sigma (m,), valid (), aux)``.
 
-    A model with its own acquisition (an optional ``measure(inst, x_true, env, key, k, dtype)``
-    in its type module, e.g. GNSS: pseudoranges with a clock bias, NLOS excess, the receiver's
-    fix) returns these itself, ``aux`` being a pytree the filter's ``h(x, aux)`` needs (it
+    A model with its own acquisition (an optional ``measure(inst, x_true, env, key, k, dtype,
+    params, filter_params)`` in its type module, e.g. GNSS: pseudoranges with a clock bias,
+    NLOS excess, the receiver's fix; ``params``: the traced :class:`NoiseParams`, whose
+    ``available`` table and ``options`` it honours) returns these itself, ``aux`` being a pytree the filter's ``h(x, aux)`` needs (it
     travels with the measurement through the delay line); the hook may return ``None`` for an
     instance that uses the standard path (a static, set-up choice). Every other model: Eq. 4 by
     :func:`measure` (``z = h(x_true) + sigma N(0, I)``), the filter's sigma by
@@ -148,20 +159,22 @@ def acquire(inst, x_true, env: Env, key, k, dtype, params=None, filter_params=No
     filter's :class:`NoiseParams` as (traced) engine inputs (default the instance's own), so a
     study over noise levels and availability shares one program."""
     hook = _hook(inst, "measure")
-    out = None if hook is None else hook(inst, x_true, env, key, k, dtype)
-    if out is not None:
-        return out
+    if hook is not None:
+        params, filter_params = _own_params(inst, dtype, params, filter_params)
+        out = hook(inst, x_true, env, key, k, dtype, params, filter_params)
+        if out is not None:
+            return out
     meas = measure(inst, x_true, env, key, params)
     return meas.z, filter_sigma(inst, env, dtype, filter_params), meas.valid, ()
 
 
 def never_available(inst) -> bool:
-    """Whether ``inst`` can never deliver a measurement: it acquires through :func:`measure`
-    (no hook of its own) and its availability table (Tables 5-6 by ALT/SL class) is false in
-    every class. Such a sensor takes its analysis key behind the others
+    """Whether ``inst`` can never deliver a measurement: its availability table (Tables 5-6 by
+    ALT/SL class) is false in every class (every model honours it, those with their own
+    acquisition hook too: the traced ``NoiseParams.available``). Such a sensor takes its analysis key behind the others
     (:func:`urbannav.sim.streams.analysis_key_index`), so that it changes no other draw."""
     table = getattr(inst, "availability", None)
-    if table is None or own_acquisition(inst):
+    if table is None:
         return False
     return not bool(np.any(np.asarray(table, dtype=bool)))
 
@@ -175,8 +188,9 @@ def own_acquisition(inst) -> bool:
         return False
     x = jnp.zeros((12,), jnp.float32)
     env = make_env(1, 1, jnp.asarray(jnp.inf, jnp.float32), jnp.asarray(jnp.inf, jnp.float32))
+    npar, fpar = _own_params(inst, jnp.float32, None, None)
     out = jax.eval_shape(
-        lambda: hook(inst, x, env, jax.random.PRNGKey(0), jnp.int32(0), jnp.float32)
+        lambda: hook(inst, x, env, jax.random.PRNGKey(0), jnp.int32(0), jnp.float32, npar, fpar)
     )
     return out is not None
 
@@ -199,25 +213,31 @@ def diagnostic_names(inst) -> tuple[str, ...]:
     return () if hook is None else tuple(hook(inst))
 
 
-def diagnostics(inst, x_true, env: Env, k, dtype) -> tuple:
+def diagnostics(inst, x_true, env: Env, k, dtype, params=None) -> tuple:
     """Values ``()`` of :func:`diagnostic_names` at the true state at step ``k`` (the model's
-    ``diagnostics(inst, x_true, env, k, dtype) -> tuple``); ``()`` when it has none."""
+    ``diagnostics(inst, x_true, env, k, dtype, params) -> tuple``; ``params``: the traced true
+    :class:`NoiseParams`, default the instance's); ``()`` when it has none."""
     hook = _hook(inst, "diagnostics")
-    return () if hook is None else tuple(hook(inst, x_true, env, k, dtype))
+    if hook is None:
+        return ()
+    params = inst.params(dtype) if params is None else params
+    return tuple(hook(inst, x_true, env, k, dtype, params))
 
 
 def acquire_diagnostics(inst, x_true, env: Env, key, k, dtype, params=None, filter_params=None):
     """:func:`acquire` and :func:`diagnostics` of one acquisition at step ``k``: ``((z, filter
     sigma, valid, aux), diagnostics tuple)``. A model's optional ``measure_diagnostics(inst,
-    x_true, env, key, k, dtype)`` computes both from one evaluation of its geometry (GNSS: one
+    x_true, env, key, k, dtype, params, filter_params)`` computes both from one evaluation of its geometry (GNSS: one
     visibility evaluation instead of two; the measurement is the one :func:`acquire` gives);
     it may return ``None`` for the standard path."""
     hook = _hook(inst, "measure_diagnostics")
-    out = None if hook is None else hook(inst, x_true, env, key, k, dtype)
-    if out is not None:
-        return out[0], tuple(out[1])
+    if hook is not None:
+        params, filter_params = _own_params(inst, dtype, params, filter_params)
+        out = hook(inst, x_true, env, key, k, dtype, params, filter_params)
+        if out is not None:
+            return out[0], tuple(out[1])
     acq = acquire(inst, x_true, env, key, k, dtype, params, filter_params)
-    return acq, diagnostics(inst, x_true, env, k, dtype)
+    return acq, diagnostics(inst, x_true, env, k, dtype, params)
 
 
 def measure_at(

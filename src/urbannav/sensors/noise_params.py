@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 
@@ -15,6 +15,10 @@ class NoiseParams(NamedTuple):
     pixel_sigma  ()         vision: sigma_OF_pixels, px/frame (0 for other sensors)
     flow_scale   ()         vision: FR * pixel_pitch / f, 1/s, so sigma = pixel_sigma*flow_scale*L
     max_range_m  ()         vision: no measurement beyond this wall distance
+    options      pytree     a model's own traced settings (its type module's optional
+                            ``traced_options(inst, dtype, filter)``; e.g. GNSS: NLOS option,
+                            coupling, elevation mask, sigma(el) parameters, clock), ``()``
+                            for the others
     """
 
     sigma_table: jax.Array
@@ -22,3 +26,4 @@ class NoiseParams(NamedTuple):
     pixel_sigma: jax.Array
     flow_scale: jax.Array
     max_range_m: jax.Array
+    options: Any = ()

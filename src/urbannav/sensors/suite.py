@@ -138,12 +138,14 @@ class SensorInstance:
         table = self.filter_sigma_table if filter else self.sigma_table
         v = self.vision
         px = 0.0 if v is None else (v.filter_pixel_sigma if filter else v.pixel_sigma)
+        hook = getattr(types.module(self.model), "traced_options", None)
         return NoiseParams(
             sigma_table=jnp.asarray(np.asarray(table, dtype=float), dtype),
             available=jnp.asarray(np.asarray(self.availability, dtype=bool)),
             pixel_sigma=jnp.asarray(px, dtype),
             flow_scale=jnp.asarray(0.0 if v is None else v.flow_scale, dtype),
             max_range_m=jnp.asarray(math.inf if v is None else v.max_range_m, dtype),
+            options=() if hook is None else hook(self, dtype, filter),
         )
 
 

@@ -203,7 +203,7 @@ def make_run(model: Model, *, record_gain: bool = False):
                 kk = snoise.acquisition_key(skeys[i], k)
                 if ground[i] is not None:  # static
                     out = measure()
-                    vals = smodels.diagnostics(inst, x[:12], env, k, dtype)
+                    vals = smodels.diagnostics(inst, x[:12], env, k, dtype, npar)
                 else:
                     xt = x[:12] if air is not None else x
                     out, vals = smodels.acquire_diagnostics(inst, xt, env, kk, k, dtype, npar, fpar)
@@ -312,7 +312,12 @@ def make_run(model: Model, *, record_gain: bool = False):
         if n_diag:
             env0 = environment(city, x0)
             diag0 = _stack(
-                [v for inst in suite for v in smodels.diagnostics(inst, x0, env0, 0, dtype)], dtype
+                [
+                    v
+                    for i, inst in enumerate(suite)
+                    for v in smodels.diagnostics(inst, x0, env0, 0, dtype, arrays.noise[i][0])
+                ],
+                dtype,
             )
         carry0 = Carry(
             x=x0,

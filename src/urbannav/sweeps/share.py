@@ -17,9 +17,13 @@ The price is execution: the masked sensors' measurement and update work is still
 step (under ``vmap`` a masked update is a select, not a skip). Worth it where compiling
 dominates (few runs: the quick reproduction), not at the paper's 500 runs.
 
-Not added: a sensor whose type differs between points (the name then means two sensors), and
-a sensor that acquires through its own hook (the GNSS receiver from the city's geometry): its
-availability comes from the geometry, not a class table, so ``"none"`` cannot switch it off.
+A sensor with its own acquisition (the GNSS receiver from the city's geometry, OTDOA from
+towers) is added the same way: it honours the traced class availability too. With ``"none"``
+the GNSS receiver computes nothing (a ``lax.cond`` on its availability, an unbatched flag) and
+records NaN diagnostics, as a point without it does; OTDOA still evaluates its tower links
+(masked) and records their counts.
+
+Not added: a sensor whose type differs between points (the name then means two sensors).
 """
 
 from __future__ import annotations
@@ -32,12 +36,8 @@ from urbannav.config import Scenario, scenario_from_dict, scenario_to_dict
 def share_suites(scenarios: Sequence[Scenario]) -> list[Scenario]:
     """``scenarios`` with every enabled sensor of any of them added, never available, to those
     that lack it (see the module docstring). Returns new scenarios; the inputs are unchanged."""
-    from urbannav.sensors.models import own_acquisition
-    from urbannav.sim.model import build_suite
-
     donors: dict[str, dict] = {}
     types: dict[str, set[str]] = {}
-    owner: dict[str, Scenario] = {}
     for s in scenarios:
         for name, sec in s.sensors.items():
             if not sec.enabled:
@@ -45,13 +45,7 @@ def share_suites(scenarios: Sequence[Scenario]) -> list[Scenario]:
             types.setdefault(name, set()).add(sec.type)
             if name not in donors:
                 donors[name] = sec.model_dump(mode="json", exclude_none=True, by_alias=True)
-                owner[name] = s
-    own = set()
-    for name, s in owner.items():
-        for inst in build_suite(s):
-            if inst.name == name and own_acquisition(inst):
-                own.add(name)
-    addable = {n: d for n, d in donors.items() if len(types[n]) == 1 and n not in own}
+    addable = {n: d for n, d in donors.items() if len(types[n]) == 1}
     out = []
     for s in scenarios:
         missing = [n for n in addable if n not in s.sensors or not s.sensors[n].enabled]

@@ -14,13 +14,21 @@ A catalogue type (``[types.NAME]`` in ``catalogue.toml``) names its model with `
   at the true position (``p``: :class:`~urbannav.sensors.models.NoiseParams`);
 * optionally ``resolve(inst, city[, site]) -> inst``: bind what needs the city (e.g. beacons on
   the city's antennas; with a ``site`` argument also where and when, :mod:`urbannav.gnss.site`);
-* optionally ``measure(inst, x_true, env, key, k, dtype) -> (z, filter_sigma, valid, aux)``: the
-  model's own acquisition at step ``k`` instead of Eq. 4's ``h(x_true) + sigma N(0, I)``
-  (``aux``: a pytree stored with the measurement and given to ``h(x, aux)``;
-  :func:`urbannav.sensors.models.acquire`);
-  (returning ``None`` selects the standard path for that instance);
-* optionally ``diagnostic_names(inst) -> tuple`` and ``diagnostics(inst, x_true, env, k, dtype)
-  -> tuple``: values recorded per step on the recording grid (``<sensor>_<name>`` in results).
+* optionally ``measure(inst, x_true, env, key, k, dtype, params, filter_params) -> (z,
+  filter_sigma, valid, aux)``: the model's own acquisition at step ``k`` instead of Eq. 4's
+  ``h(x_true) + sigma N(0, I)`` (``aux``: a pytree stored with the measurement and given to
+  ``h(x, aux)``; ``params``/``filter_params``: the traced
+  :class:`~urbannav.sensors.noise_params.NoiseParams`, whose class availability ``available``
+  it must honour; :func:`urbannav.sensors.models.acquire`); returning ``None`` selects the
+  standard path for that instance; ``measure_diagnostics`` (same arguments) gives the
+  acquisition and its diagnostics from one evaluation;
+* optionally ``traced_options(inst, dtype, filter) -> pytree`` (``NoiseParams.options``) and
+  ``structure(inst) -> inst``: settings the model reads as traced engine inputs, and the
+  instance with them taken out of the compiled structure (``urbannav.sim.runners``), so that a
+  study over them compiles one program (GNSS: NLOS option, coupling, mask, sigma(el));
+* optionally ``diagnostic_names(inst) -> tuple`` and ``diagnostics(inst, x_true, env, k, dtype,
+  params) -> tuple``: values recorded per step on the recording grid (``<sensor>_<name>`` in
+  results).
 
 Models: ``table`` (Eq. 4 selection, noise by class: Tables 4-6, A1), ``optical_flow``
 (vision, Eqs. 5-6), ``range`` (ranges to fixed beacons, nonlinear), ``gnss`` (satellites,

@@ -42,6 +42,16 @@ satellites (of the ``max_sats`` used), HDOP and PDOP of the received set (NaN wi
 latest acquisition (computed with it from the same visibility evaluation,
 :func:`measure_diagnostics`), and at t = 0 those at the initial true state.
 
+Traced settings (issue 13): ``nlos``, ``coupling``, ``mask_deg``, the sigma(el) parameters
+``a``/``b`` (true and filter), ``clock_sigma_m`` and the class availability are engine inputs
+(``NoiseParams.options``, :func:`traced_options`; ``available``), not compiled structure
+(:func:`structure`), so that a study over them (the transitions study's five GPS rows) compiles
+one program per filter. Both couplings use ``m = max(3, min(max_sats, satellites))`` rows
+(loose: its three rows, the others zero; :func:`urbannav.gnss.coupling.gnss_h`); the coupling
+and the NLOS option are ``lax.cond`` branches on unbatched flags, so a point runs only its
+own; with the availability false in every class (``"none"``: a study's shared suite) the
+receiver computes nothing and records NaN diagnostics.
+
 Scenario keys (``[sensors.NAME]``, ``type = "gnss"``): ``constellations`` (``["gps"]``,
 ``["galileo"]`` or both; default ``["gps"]``), ``almanac`` (a YUMA/SEM file instead of the
 nominal constellations; relative paths from the working directory), ``mask_deg`` (10),
@@ -56,7 +66,7 @@ import hashlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -147,7 +157,9 @@ class Bound:
 
 @dataclass(frozen=True)
 class GnssParams:
-    """Static settings of a gnss instance (module doc); ``bound`` is set by :func:`resolve`."""
+    """Settings of a gnss instance (module doc); ``bound`` is set by :func:`resolve`. The
+    engine reads ``nlos``, ``coupling``, ``mask_deg``, the sigmas and ``clock_sigma_m`` as
+    traced :class:`GnssOptions` (:func:`traced_options`); the rest is static structure."""
 
     constellations: tuple[str, ...]
     almanac: str | None
@@ -164,6 +176,47 @@ class GnssParams:
     bound: Bound | None = None
 
 
+class GnssOptions(NamedTuple):
+    """A gnss instance's traced settings (``NoiseParams.options``): the true ones in the
+    true parameters, the filter's sigma(el) in the filter's (module doc)."""
+
+    reflect: Any  #: bool (), ``nlos = "reflect"``
+    tight: Any  #: bool (), ``coupling = "tight"``
+    mask_deg: Any  #: ()
+    a_m: Any  #: (), sigma(el) parameter a (m)
+    b_m: Any  #: (), sigma(el) parameter b (m)
+    clock_sigma_m: Any  #: (), receiver clock bias 1-sigma (m)
+
+
+def traced_options(inst, dtype, filter: bool = False) -> GnssOptions:
+    """The instance's :class:`GnssOptions` as arrays of ``dtype`` (the filter's sigma(el)
+    parameters when ``filter``)."""
+    p: GnssParams = inst.extra
+    a, b = (p.filter_a_m, p.filter_b_m) if filter else (p.a_m, p.b_m)
+    return GnssOptions(
+        reflect=jnp.asarray(p.nlos == "reflect"),
+        tight=jnp.asarray(p.coupling == "tight"),
+        mask_deg=jnp.asarray(p.mask_deg, dtype),
+        a_m=jnp.asarray(a, dtype),
+        b_m=jnp.asarray(b, dtype),
+        clock_sigma_m=jnp.asarray(p.clock_sigma_m, dtype),
+    )
+
+
+def structure(inst):
+    """The instance without its traced settings (what the compiled program depends on)."""
+    extra = dataclasses.replace(inst.extra, nlos="", coupling="", mask_deg=0.0, a_m=0.0,
+                                b_m=0.0, filter_a_m=0.0, filter_b_m=0.0,
+                                clock_sigma_m=0.0)  # fmt: skip
+    return dataclasses.replace(inst, extra=extra)
+
+
+def rows(max_sats: int, n_sats: int | None = None) -> int:
+    """Measurement rows of either coupling: ``max(3, min(max_sats, n_sats))``."""
+    ms = max_sats if n_sats is None else min(max_sats, n_sats)
+    return max(3, ms)
+
+
 def _sigma(value: Any, field_: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise InputError("a pseudorange sigma must be a number (m)", field=field_, value=value)
@@ -174,7 +227,7 @@ def _sigma(value: Any, field_: str) -> float:
 
 
 def configure(cfg, d, rate_hz: float, prefix: str) -> Resolved:
-    """Settings and sigma(el) parameters; ``m = 3`` (loose) or ``max_sats`` (tight)."""
+    """Settings and sigma(el) parameters; ``m`` = :func:`rows` (either coupling)."""
     for which in ("noise", "filter_noise"):
         extra = set(getattr(cfg, which)) - set(NOISE_KEYS)
         if extra:
@@ -205,8 +258,7 @@ def configure(cfg, d, rate_hz: float, prefix: str) -> Resolved:
         max_sats=12 if cfg.max_sats is None else int(cfg.max_sats),
         clock_sigma_m=100.0 if cfg.clock_sigma_m is None else float(cfg.clock_sigma_m),
     )
-    m = 3 if p.coupling == "loose" else p.max_sats
-    ones = nested([np.ones((3, 3))] * m)
+    ones = nested([np.ones((3, 3))] * rows(p.max_sats))
     return Resolved(STATES, POS, ones, ones, p)
 
 
@@ -232,18 +284,16 @@ def resolve(inst, city, site=None):
         orb = orbit_set(alm, t_gps, dtype=None)
     scene = scene_from_city(city, dtype=None)
     bound = Bound(scene, orb, site.origin, float(site.dt_s), site.epoch, digest(scene, orb))
-    # tight: one row per channel, at most as many as there are satellites
-    m = 3 if p.coupling == "loose" else min(p.max_sats, int(orb.a_m.shape[0]))
-    ones = nested([np.ones((3, 3))] * m)
+    # one row per channel, at most as many as there are satellites (at least loose's 3)
+    ones = nested([np.ones((3, 3))] * rows(p.max_sats, int(orb.a_m.shape[0])))
     return dataclasses.replace(inst, sigma_table=ones, filter_sigma_table=ones,
                                extra=dataclasses.replace(p, bound=bound))  # fmt: skip
 
 
 def meas_model(inst) -> MeasModel:
-    """Loose: the whitened fix; tight: whitened single differences (module doc)."""
-    if inst.extra.coupling == "loose":
-        return MeasModel(h=_coupling.loose_h)
-    return MeasModel(h=_coupling.tight_h_reduced)
+    """Loose: the whitened fix; tight: whitened single differences (module doc); the
+    coupling travels with each measurement (``aux.tight``, :func:`urbannav.gnss.coupling.gnss_h`)."""
+    return MeasModel(h=_coupling.gnss_h)
 
 
 def sigma_valid(inst, env, p, dtype):
@@ -259,10 +309,10 @@ def _cast(tree, dtype):
     )  # fmt: skip
 
 
-def _sky(inst, x_true, k, dtype):
+def _sky(inst, x_true, k, dtype, o: GnssOptions):
     """Satellites and what the receiver at the true position receives at step ``k``: the
     ``max_sats`` best (received first, by elevation): ``(pos (3,), sat (ms, 3), el (ms,),
-    received (ms,), nlos (ms,), excess (ms,))``."""
+    received (ms,), nlos (ms,), excess (ms,))``; ``o``: the traced options (mask, NLOS)."""
     p: GnssParams = inst.extra
     b = p.bound
     if b is None:
@@ -272,7 +322,7 @@ def _sky(inst, x_true, k, dtype):
     t = jnp.asarray(k, dtype) * jnp.asarray(b.dt_s, dtype)
     sat = sat_local(orb, t, b.origin).astype(dtype)
     pos = jnp.asarray(x_true, dtype)[jnp.asarray(POS)]
-    vis = visibility(scene, pos, sat, mask_deg=p.mask_deg, nlos=p.nlos,
+    vis = visibility(scene, pos, sat, mask_deg=o.mask_deg, nlos=o.reflect,
                      max_reflectors=MAX_REFLECTORS, healthy=orb.healthy,
                      max_nlos_sats=MAX_NLOS_SATS)  # fmt: skip
     ms = min(p.max_sats, sat.shape[0])
@@ -281,39 +331,64 @@ def _sky(inst, x_true, k, dtype):
     return pos, sat[sel], vis.el_rad[sel], vis.received[sel], vis.nlos[sel], vis.excess_m[sel]
 
 
-def _acquire(inst, x_true, env, key, k, dtype):
-    """The acquisition at step ``k`` and the sky it was made from: ``((z (m,), filter sigma
-    (m,) ones, valid (), aux), sky)`` (``sky``: :func:`_sky`'s tuple)."""
+def _on(params) -> Any:
+    """Whether the receiver can deliver in some class (bool ``()``; unbatched in the engine):
+    with the availability false everywhere it computes nothing (module doc)."""
+    return jnp.any(params.available)
+
+
+def _acquire(inst, x_true, env, key, k, dtype, params, filter_params):
+    """The acquisition at step ``k`` and its diagnostics: ``((z (m,), filter sigma (m,) ones,
+    valid (), aux), diagnostics tuple)``; nothing computed (placeholders, NaN diagnostics)
+    with the availability false in every class."""
     p: GnssParams = inst.extra
-    sky = _sky(inst, x_true, k, dtype)
-    pos, sat, el, rec, _, excess = sky
-    k_clock, k_eps = jax.random.split(key)
-    clock = jnp.asarray(p.clock_sigma_m, dtype) * jax.random.normal(k_clock, (), dtype)
-    sig = sigma_el_m(el, p.a_m, p.b_m, p.sigma_model).astype(dtype)
-    eps = jax.random.normal(k_eps, el.shape, dtype)
-    y = reduced_range(sat, pos) + clock + excess + sig * eps
-    sig_f = sigma_el_m(el, p.filter_a_m, p.filter_b_m, p.sigma_model).astype(dtype)
-    a, s = class_index(env)
-    table_ok = jnp.asarray(inst.availability)[a, s]
-    if p.coupling == "loose":
-        fix = wls_fix(sat, y, sig_f, rec, reduced=True)
-        z, ones, valid, aux = _coupling.loose_measurement(fix)
-    else:
-        z, ones, valid, aux = _coupling.tight_measurement(sat, y, sig_f, rec, el)
-    return (z.astype(dtype), ones.astype(dtype), valid & table_ok, aux), sky
+    o: GnssOptions = params.options
+    fo: GnssOptions = filter_params.options
+    m = inst.m
+
+    def real():
+        sky = _sky(inst, x_true, k, dtype, o)
+        pos, sat, el, rec, _, excess = sky
+        k_clock, k_eps = jax.random.split(key)
+        clock = o.clock_sigma_m * jax.random.normal(k_clock, (), dtype)
+        sig = sigma_el_m(el, o.a_m, o.b_m, p.sigma_model).astype(dtype)
+        eps = jax.random.normal(k_eps, el.shape, dtype)
+        y = reduced_range(sat, pos) + clock + excess + sig * eps
+        sig_f = sigma_el_m(el, fo.a_m, fo.b_m, p.sigma_model).astype(dtype)
+        a, s = class_index(env)
+        table_ok = params.available[a, s]
+
+        def loose():
+            fix = wls_fix(sat, y, sig_f, rec, reduced=True)
+            return _coupling.loose_rows(fix, sat, m)
+
+        def tight():
+            return _coupling.tight_rows(sat, y, sig_f, rec, el, m)
+
+        z, ones, valid, aux = jax.lax.cond(o.tight, tight, loose)
+        out = (z.astype(dtype), ones.astype(dtype), valid & table_ok,
+               aux._replace(sat_m=aux.sat_m.astype(dtype), L_inv=aux.L_inv.astype(dtype)))  # fmt: skip
+        return out, _diagnostics_of(sky, o, dtype)
+
+    def off():
+        aux = _coupling.GnssAux(jnp.full((m, 3), 2.0e7, dtype), jnp.asarray(0, jnp.int32),
+                                jnp.zeros(m, bool), jnp.eye(m, dtype=dtype), o.tight)  # fmt: skip
+        out = (jnp.zeros(m, dtype), jnp.ones(m, dtype), jnp.asarray(False), aux)
+        return out, _nan_diagnostics(dtype)
+
+    return jax.lax.cond(_on(params), real, off)
 
 
-def measure(inst, x_true, env, key, k, dtype):
+def measure(inst, x_true, env, key, k, dtype, params, filter_params):
     """The acquisition at step ``k``: ``(z (m,), filter sigma (m,) ones, valid (), aux)``."""
-    return _acquire(inst, x_true, env, key, k, dtype)[0]
+    return _acquire(inst, x_true, env, key, k, dtype, params, filter_params)[0]
 
 
-def measure_diagnostics(inst, x_true, env, key, k, dtype):
+def measure_diagnostics(inst, x_true, env, key, k, dtype, params, filter_params):
     """The acquisition at step ``k`` and its ``DIAGNOSTICS`` from the same visibility
     evaluation: ``((z, filter sigma, valid, aux), diagnostics tuple)`` (what the engine records
     on the grid: the latest acquisition's satellites and DOP)."""
-    out, sky = _acquire(inst, x_true, env, key, k, dtype)
-    return out, _diagnostics_of(inst, sky, dtype)
+    return _acquire(inst, x_true, env, key, k, dtype, params, filter_params)
 
 
 def diagnostic_names(inst) -> tuple[str, ...]:
@@ -321,28 +396,38 @@ def diagnostic_names(inst) -> tuple[str, ...]:
     return DIAGNOSTICS
 
 
-def _diagnostics_of(inst, sky, dtype):
+def _nan_diagnostics(dtype):
+    return tuple(jnp.asarray(jnp.nan, dtype) for _ in DIAGNOSTICS)
+
+
+def _diagnostics_of(sky, o: GnssOptions, dtype):
     """``DIAGNOSTICS`` of one sky (:func:`_sky`'s tuple): received and NLOS satellites of the
     ``max_sats`` used, HDOP and PDOP of the received set from ``(G^T G)^-1`` (NaN with fewer
     than 4), and ``fix`` (1 with >= 4 satellites loose, >= 2 tight)."""
-    p: GnssParams = inst.extra
     pos, sat, _, rec, nlos, _ = sky
     n = jnp.sum(rec)
     d = dop(geometry_matrix(sat, pos), rec)
     nan = jnp.asarray(jnp.nan, dtype)
-    need = 4 if p.coupling == "loose" else 2
+    need = jnp.where(o.tight, 2, 4)
     return (
         n.astype(dtype),
         jnp.sum(nlos & rec).astype(dtype),
-        jnp.where(n >= 4, d.hdop, nan),
-        jnp.where(n >= 4, d.pdop, nan),
+        jnp.where(n >= 4, d.hdop, nan).astype(dtype),
+        jnp.where(n >= 4, d.pdop, nan).astype(dtype),
         (n >= need).astype(dtype),
     )
 
 
-def diagnostics(inst, x_true, env, k, dtype):
-    """``DIAGNOSTICS`` at the true state at step ``k`` (module doc), as a tuple."""
-    return _diagnostics_of(inst, _sky(inst, x_true, k, dtype), dtype)
+def diagnostics(inst, x_true, env, k, dtype, params=None):
+    """``DIAGNOSTICS`` at the true state at step ``k`` (module doc), as a tuple; ``params``:
+    the traced true parameters (default the instance's)."""
+    params = inst.params(dtype) if params is None else params
+    o: GnssOptions = params.options
+
+    def real():
+        return _diagnostics_of(_sky(inst, x_true, k, dtype, o), o, dtype)
+
+    return jax.lax.cond(_on(params), real, lambda: _nan_diagnostics(dtype))
 
 
 def inside(bound_scene: Scene, points) -> np.ndarray:

@@ -176,8 +176,9 @@ def _links(inst, x_true, dtype):
     return towers, tower_links(scene, pos, towers, nlos=p.nlos, max_reflectors=MAX_REFLECTORS)
 
 
-def _acquire(inst, x_true, env, key, k, dtype):
-    """Geometry: ``((z, ones, valid, aux), link)`` of the acquisition at step ``k``."""
+def _acquire(inst, x_true, env, key, k, dtype, params):
+    """Geometry: ``((z, ones, valid, aux), link)`` of the acquisition at step ``k``; valid also
+    needs the class availability of ``params`` (the traced ``NoiseParams.available``)."""
     p: OtdoaParams = inst.extra
     towers, link = _links(inst, x_true, dtype)
     eps = jax.random.normal(key, link.range_m.shape, dtype)
@@ -186,23 +187,23 @@ def _acquire(inst, x_true, env, key, k, dtype):
     z, ones, valid, aux = _coupling.tight_measurement(towers, r, sig_f, link.received,
                                                       -link.range_m)  # fmt: skip
     a, s = _table.class_index(env)
-    out = (z.astype(dtype), ones.astype(dtype), valid & jnp.asarray(inst.availability)[a, s], aux)
+    out = (z.astype(dtype), ones.astype(dtype), valid & params.available[a, s], aux)
     return out, link
 
 
-def measure(inst, x_true, env, key, k, dtype):
+def measure(inst, x_true, env, key, k, dtype, params, filter_params=None):
     """Geometry: the OTDOA acquisition ``(z, ones, valid, aux)``; table: None (Eq. 4 path)."""
     if inst.extra.noise_model != "geometry":
         return None
-    return _acquire(inst, x_true, env, key, k, dtype)[0]
+    return _acquire(inst, x_true, env, key, k, dtype, params)[0]
 
 
-def measure_diagnostics(inst, x_true, env, key, k, dtype):
+def measure_diagnostics(inst, x_true, env, key, k, dtype, params, filter_params=None):
     """Geometry: the acquisition and its diagnostics from one evaluation of the tower links
     (what the engine records: the latest acquisition's towers); table: None."""
     if inst.extra.noise_model != "geometry":
         return None
-    out, link = _acquire(inst, x_true, env, key, k, dtype)
+    out, link = _acquire(inst, x_true, env, key, k, dtype, params)
     return out, _diagnostics_of(link, dtype)
 
 
@@ -215,7 +216,7 @@ def _diagnostics_of(link, dtype):
     return (jnp.sum(link.received).astype(dtype), jnp.sum(link.nlos).astype(dtype))
 
 
-def diagnostics(inst, x_true, env, k, dtype):
+def diagnostics(inst, x_true, env, k, dtype, params=None):
     """Values of :func:`diagnostic_names` at the true state."""
     if inst.extra.noise_model != "geometry":
         return ()
