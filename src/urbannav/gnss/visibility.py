@@ -293,10 +293,9 @@ def visibility(scene: Scene, pos, sat, *, mask_deg: float = 10.0, nlos: str = "e
     shapes; a lower one beyond that count counts as not received; ``None``: all). For batches use
     :func:`visibility_batch` (or ``vmap`` this).
     """
-    if isinstance(nlos, str):
-        check_options(nlos, mask_deg if _concrete(mask_deg) else 10.0, max_reflectors)
-    elif max_reflectors is not None:
-        check_options("exclude", mask_deg if _concrete(mask_deg) else 10.0, max_reflectors)
+    # a traced flag or mask was checked where it was configured
+    check_options(nlos if isinstance(nlos, str) else "exclude",
+                  mask_deg if _concrete(mask_deg) else 10.0, max_reflectors)  # fmt: skip
     los_vec = sat - pos[None, :]
     rng = jnp.linalg.norm(los_vec, axis=-1)
     u = los_vec / rng[:, None]

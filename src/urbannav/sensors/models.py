@@ -151,8 +151,8 @@ def acquire(inst, x_true, env: Env, key, k, dtype, params=None, filter_params=No
     A model with its own acquisition (an optional ``measure(inst, x_true, env, key, k, dtype,
     params, filter_params)`` in its type module, e.g. GNSS: pseudoranges with a clock bias,
     NLOS excess, the receiver's fix; ``params``: the traced :class:`NoiseParams`, whose
-    ``available`` table and ``options`` it honours) returns these itself, ``aux`` being a pytree the filter's ``h(x, aux)`` needs (it
-    travels with the measurement through the delay line); the hook may return ``None`` for an
+    ``available`` table and ``options`` it honours) returns these itself, ``aux`` being a
+    pytree the filter's ``h(x, aux)`` needs (it travels with the measurement through the delay line); the hook may return ``None`` for an
     instance that uses the standard path (a static, set-up choice). Every other model: Eq. 4 by
     :func:`measure` (``z = h(x_true) + sigma N(0, I)``), the filter's sigma by
     :func:`filter_sigma`, and ``aux = ()``; ``params`` / ``filter_params``: the true and the
@@ -171,8 +171,8 @@ def acquire(inst, x_true, env: Env, key, k, dtype, params=None, filter_params=No
 def never_available(inst) -> bool:
     """Whether ``inst`` can never deliver a measurement: its availability table (Tables 5-6 by
     ALT/SL class) is false in every class (every model honours it, those with their own
-    acquisition hook too: the traced ``NoiseParams.available``). Such a sensor takes its analysis key behind the others
-    (:func:`urbannav.sim.streams.analysis_key_index`), so that it changes no other draw."""
+    acquisition hook too: the traced ``NoiseParams.available``). Such a sensor takes its
+    analysis key behind the others (:func:`urbannav.sim.streams.analysis_key_index`), so that it changes no other draw."""
     table = getattr(inst, "availability", None)
     if table is None:
         return False
