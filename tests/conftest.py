@@ -19,6 +19,10 @@ from urbannav import compile_cache  # noqa: E402
 # every test, not only the CLI's, reads and writes the session's cache (same programs compiled
 # by different test modules or workers are compiled once)
 compile_cache.enable()
+# ... but not the store of compiled closed loops by structure (urbannav.sim.program_store): its
+# key is the package's files, so a test that monkeypatches an engine function would be given
+# the unpatched program; the tests that exercise the store give it a folder of their own
+os.environ.pop("URBANNAV_PROGRAM_DIR", None)
 
 import pytest  # noqa: E402
 

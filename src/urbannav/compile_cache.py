@@ -6,11 +6,18 @@ The cache lives in ``$URBANNAV_CACHE_DIR`` or, by default, ``$XDG_CACHE_HOME/urb
 in under half a second are not stored. The cache holds compiled XLA executables keyed by the
 program, its compile options and the JAX/XLA versions, so a stale entry is never used for a
 different program; deleting the folder is always safe.
+
+With ``programs=True`` (the command line) the folder's ``programs/`` subfolder also keeps the
+compiled closed loops themselves, keyed by their structure
+(:mod:`urbannav.sim.program_store`): a later command then skips tracing and lowering them as
+well, which JAX's cache cannot (its key is the lowered program).
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import jax
@@ -28,17 +35,42 @@ def cache_dir() -> Path:
     return Path(base) / "urbannav" / "jax"
 
 
-def enable() -> Path | None:
+def enable(programs: bool = False) -> Path | None:
     """Point JAX at the cache unless ``URBANNAV_NO_COMPILE_CACHE`` is set (or the folder cannot
-    be created); returns the folder in use, or None."""
+    be created); returns the folder in use, or None. ``programs``: also keep compiled closed
+    loops by structure in ``<folder>/programs`` (sets ``$URBANNAV_PROGRAM_DIR``, read by
+    :class:`urbannav.sim.runners.RunnerCache`; inherited by local Dask workers)."""
+    from urbannav.sim.program_store import ENV
+
     if os.environ.get("URBANNAV_NO_COMPILE_CACHE", "").strip() not in ("", "0"):
+        os.environ.pop(ENV, None)
         return None
     d = cache_dir()
     try:
         d.mkdir(parents=True, exist_ok=True)
     except OSError:
+        os.environ.pop(ENV, None)
         return None
+    if programs:
+        os.environ[ENV] = str(d / "programs")
     jax.config.update("jax_compilation_cache_dir", str(d))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_TIME_S)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
     return d
+
+
+@contextlib.contextmanager
+def for_command() -> Iterator[Path | None]:
+    """:func:`enable` with ``programs=True`` for one command; ``$URBANNAV_PROGRAM_DIR`` is put
+    back as it was afterwards (a command run in-process, as the tests do, leaves the store off
+    for the code that runs after it)."""
+    from urbannav.sim.program_store import ENV
+
+    before = os.environ.get(ENV)
+    try:
+        yield enable(programs=True)
+    finally:
+        if before is None:
+            os.environ.pop(ENV, None)
+        else:
+            os.environ[ENV] = before

@@ -86,7 +86,11 @@ def main(argv: list[str] | None = None) -> None:
     """Console-script entry point; maps :class:`InputError` to exit status 2, a usage error
     (unknown command or option, missing or malformed argument) to click's usage message and
     exit status 2."""
-    compile_cache.enable()
+    with compile_cache.for_command():
+        _main(argv)
+
+
+def _main(argv: list[str] | None) -> None:
     app = build_app()
     clicks, aborts = _click_exceptions()
     try:

@@ -10,11 +10,12 @@ one value, so every sensor state has a class table.
 
 from __future__ import annotations
 
-import copy
+import functools
 import math
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -102,15 +103,39 @@ class SurveyEntry:
         return float(self.values[state]) * UNIT_TO_SI[self.unit]
 
 
-def _raw() -> dict[str, Any]:
-    # Parsed afresh on each call (a few kB, set-up only): no module-level cache.
+def _freeze(v: Any) -> Any:
+    """``v`` with every table a read-only ``MappingProxyType`` and every array a tuple."""
+    if isinstance(v, dict):
+        return MappingProxyType({k: _freeze(x) for k, x in v.items()})
+    if isinstance(v, list):
+        return tuple(_freeze(x) for x in v)
+    return v
+
+
+def _thaw(v: Any) -> Any:
+    """The plain ``dict`` / ``list`` form of a :func:`_freeze` d value (a new object)."""
+    if isinstance(v, MappingProxyType):
+        return {k: _thaw(x) for k, x in v.items()}
+    if isinstance(v, tuple):
+        return [_thaw(x) for x in v]
+    return v
+
+
+@functools.cache
+def _raw() -> MappingProxyType:
+    """The parsed ``catalogue.toml``, read-only (tables are ``MappingProxyType``, arrays tuples).
+
+    Parsed once per process: it is package data, the same for every caller, and frozen, so the
+    memo holds no mutable state. (Parsed afresh on every call, as before, it was a quarter of a
+    warm ``urbannav reproduce``'s Python time: every sensor of every model built parses it
+    several times, ``docs/performance.md``.)"""
     text = resources.files("urbannav.sensors").joinpath("catalogue.toml").read_text("utf-8")
-    return tomllib.loads(text)
+    return _freeze(tomllib.loads(text))
 
 
 def raw() -> dict[str, Any]:
-    """A deep copy of the parsed ``catalogue.toml`` (printed units)."""
-    return copy.deepcopy(_raw())
+    """The parsed ``catalogue.toml`` (printed units) as a new plain ``dict`` (a deep copy)."""
+    return _thaw(_raw())
 
 
 def sensor_types() -> tuple[str, ...]:

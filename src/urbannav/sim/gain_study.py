@@ -32,9 +32,9 @@ import numpy as np
 
 from urbannav.config import Scenario, scenario_from_dict
 from urbannav.filters.gain_reference import FORMS
-from urbannav.sim.closed_loop import make_chunk_runner
 from urbannav.sim.model import build_model
 from urbannav.sim.montecarlo import MICRO_BATCH, run_keys
+from urbannav.sim.runners import RunnerCache
 
 #: Which of :data:`FORMS` are ratios (normalised): averaged over runs as ratios per run.
 NORMALISED = np.array(["normalised" in f for f in FORMS])
@@ -58,6 +58,7 @@ def gain_study(
         data["montecarlo"]["duration_s"] = float(duration_s)
     data["montecarlo"]["runs"] = int(runs)
     seed = base.montecarlo.seed if seed is None else seed
+    runners = RunnerCache()  # a stored program where the process enables the store
     err: dict[int, np.ndarray] = {}
     norm: dict[int, np.ndarray] = {}
     forms: dict[str, dict[int, np.ndarray]] = {f: {} for f in FORMS[1:]}
@@ -66,7 +67,7 @@ def gain_study(
         data["filter"]["particles"] = int(n)
         s = scenario_from_dict(data)
         model = build_model(s, record_gain=True)
-        runner = make_chunk_runner(model, record_gain=True)
+        runner = runners.get(model, record_gain=True)
         e_sum = 0.0
         k_sum = 0.0
         for b0 in range(0, runs, MICRO_BATCH):

@@ -20,6 +20,7 @@ from urbannav.sensors import models as smodels
 from urbannav.sensors import types
 from urbannav.sim.closed_loop import make_chunk_runner
 from urbannav.sim.model import Model
+from urbannav.sim.program_store import ProgramStore, StoredRunner, UnstableKey, stable_digest
 
 
 def _instance_structure(inst) -> Any:
@@ -63,15 +64,33 @@ def structure_key(model: Model) -> tuple:
 
 
 class RunnerCache:
-    """Compiled runners by :func:`structure_key` (an explicit object, not module state)."""
+    """Compiled runners by :func:`structure_key` (an explicit object, not module state).
 
-    def __init__(self) -> None:
+    ``store``: a :class:`~urbannav.sim.program_store.ProgramStore` to take compiled programs
+    from and put them in (another process then neither traces nor compiles them); by default
+    the one ``$URBANNAV_PROGRAM_DIR`` names (the command line enables it), else none. ``False``:
+    none, whatever the environment."""
+
+    def __init__(self, store: ProgramStore | None | bool = None) -> None:
         self._runners: dict[tuple, Callable] = {}
+        if store is None:
+            store = ProgramStore.from_environment()
+        self.store: ProgramStore | None = store if isinstance(store, ProgramStore) else None
 
-    def get(self, model: Model) -> Callable:
-        key = structure_key(model)
+    def get(self, model: Model, *, record_gain: bool = False) -> Callable:
+        """The runner of ``model``'s structure (``record_gain``: the Appendix B variant)."""
+        key = (structure_key(model), bool(record_gain))
         if key not in self._runners:
-            self._runners[key] = make_chunk_runner(model)
+            jitted = make_chunk_runner(model, record_gain=record_gain)
+            runner: Callable = jitted
+            if self.store is not None:
+                try:
+                    digest = stable_digest(key)
+                except UnstableKey:  # compiled the usual way, nothing stored
+                    digest = None
+                if digest is not None:
+                    runner = StoredRunner(jitted, digest, self.store)
+            self._runners[key] = runner
         return self._runners[key]
 
     def __len__(self) -> int:
