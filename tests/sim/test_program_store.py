@@ -20,6 +20,8 @@ from urbannav.sim.runners import RunnerCache, structure_key
 
 #: a short closed loop (paper test 1, EKF): 20 steps
 SETTINGS = ["montecarlo.duration_s=0.2", "output.record_every_steps=5"]
+#: a module-level lambda: no name of its own (two would collide), so it has no digest
+ANONYMOUS = lambda x: x  # noqa: E731
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +68,10 @@ def test_stable_digest_names_structure_and_refuses_what_it_cannot_name(model):
     with pytest.raises(ps.UnstableKey):
         ps.stable_digest((1, lambda x: x))
     with pytest.raises(ps.UnstableKey):
+        ps.stable_digest(ANONYMOUS)
+    with pytest.raises(ps.UnstableKey):
         ps.stable_digest(object())
+    assert ps.stable_digest(np.sum) != ps.stable_digest(np.mean)  # named functions
 
 
 def test_a_stored_program_gives_the_same_runs_and_is_read_back(model, reference, tmp_path):

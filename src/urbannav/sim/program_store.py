@@ -112,8 +112,9 @@ def _feed(h, obj: Any) -> None:
     elif hasattr(obj, "model_dump") and callable(obj.model_dump):  # pydantic models
         h.update(f"pd:{type(obj).__module__}.{type(obj).__qualname__}".encode())
         _feed(h, obj.model_dump(mode="json"))
-    elif callable(obj) and "<locals>" not in getattr(obj, "__qualname__", "<locals>"):
-        # a module-level function: named, its code is in the environment digest
+    elif callable(obj) and "<" not in getattr(obj, "__qualname__", "<"):
+        # a named module-level function (not a closure, not a lambda): its code is in the
+        # environment digest
         h.update(f"fn:{obj.__module__}.{obj.__qualname__};".encode())
     else:
         raise UnstableKey(f"no reproducible digest for {type(obj).__qualname__}")
