@@ -5,7 +5,9 @@ The cache lives in ``$URBANNAV_CACHE_DIR`` or, by default, ``$XDG_CACHE_HOME/urb
 (``~/.cache/urbannav/jax``). ``URBANNAV_NO_COMPILE_CACHE=1`` turns it off. Programs that compile
 in under half a second are not stored. The cache holds compiled XLA executables keyed by the
 program, its compile options and the JAX/XLA versions, so a stale entry is never used for a
-different program; deleting the folder is always safe.
+different program; deleting the folder is always safe. The settings are also exported as JAX's
+environment variables, so the processes a command starts (the workers of ``--workers N``) read
+and write the same folder.
 
 With ``programs=True`` (the command line) the folder's ``programs/`` subfolder also keeps the
 compiled closed loops themselves, keyed by their structure
@@ -44,6 +46,7 @@ def enable(programs: bool = False) -> Path | None:
 
     if os.environ.get("URBANNAV_NO_COMPILE_CACHE", "").strip() not in ("", "0"):
         os.environ.pop(ENV, None)
+        _forget(str(cache_dir()))
         return None
     d = cache_dir()
     try:
@@ -53,10 +56,28 @@ def enable(programs: bool = False) -> Path | None:
         return None
     if programs:
         os.environ[ENV] = str(d / "programs")
-    jax.config.update("jax_compilation_cache_dir", str(d))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", MIN_COMPILE_TIME_S)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    settings = {
+        "jax_compilation_cache_dir": str(d),
+        "jax_persistent_cache_min_compile_time_secs": MIN_COMPILE_TIME_S,
+        "jax_persistent_cache_min_entry_size_bytes": 0,
+    }
+    for name, value in settings.items():
+        jax.config.update(name, value)
+        # ... and for the processes this one starts: a local Dask cluster's workers inherit the
+        # environment, not jax.config, and JAX reads each option's upper-case variable when it
+        # is imported (without this, every worker compiled every program again)
+        os.environ[name.upper()] = str(value)
     return d
+
+
+def _forget(folder: str) -> None:
+    """Turn off JAX's cache where it points at ``folder`` because a parent process's
+    :func:`enable` exported it (a cache the user configured for JAX elsewhere is left alone)."""
+    name = "JAX_COMPILATION_CACHE_DIR"
+    if os.environ.get(name) == folder:
+        os.environ.pop(name)
+        if jax.config.jax_compilation_cache_dir == folder:
+            jax.config.update("jax_compilation_cache_dir", None)
 
 
 @contextlib.contextmanager
