@@ -1,14 +1,26 @@
 """Test configuration: float64 everywhere, as the conventions ask."""
 
+import atexit
 import os
+import shutil
 import tempfile
 
 os.environ.setdefault("JAX_ENABLE_X64", "1")
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # the persistent compilation cache (urbannav.compile_cache) goes to a per-session folder, never
-# into the user's cache; set here in the pytest-xdist controller, before its workers start, so
-# that the workers share it (a program one worker compiled is read back by the other)
-os.environ.setdefault("URBANNAV_CACHE_DIR", tempfile.mkdtemp(prefix="urbannav-test-jax-cache-"))
+# into the user's cache; made here in the pytest-xdist controller, before its workers start, so
+# that the workers share it (a program one worker compiled is read back by the other); the
+# workers inherit the variable and make none. The process that made it removes it when it exits
+# (after every worker has ended; also when pytest stops at a usage error); a folder the caller
+# named is left alone.
+_SESSION_CACHE_DIR = (
+    None
+    if os.environ.get("URBANNAV_CACHE_DIR")
+    else tempfile.mkdtemp(prefix="urbannav-test-jax-cache-")
+)
+if _SESSION_CACHE_DIR is not None:
+    os.environ["URBANNAV_CACHE_DIR"] = _SESSION_CACHE_DIR
+    atexit.register(shutil.rmtree, _SESSION_CACHE_DIR, ignore_errors=True)
 
 import jax  # noqa: E402
 

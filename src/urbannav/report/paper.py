@@ -514,13 +514,15 @@ def _run_all(sc: Scale, out: Path, save_timing, log, progress, client):
         return _gain(sc, out, save_timing, log)
 
     # with a cluster, one thread submits the column studies in turn while another runs
-    # Appendix B here
+    # Appendix B here; the longest work is started first (submission_order)
     threads = sc.threads if client is None else 2
     with ThreadPoolExecutor(max_workers=max(1, threads)) as pool:
-        gain_future = pool.submit(run_gain)
-        futures = {c: pool.submit(run_column, c) for c in studies}
-        col_ds = {c: f.result() for c, f in futures.items()}
-        gain = gain_future.result()
+        started = {
+            job: pool.submit(run_gain) if job == GAIN_JOB else pool.submit(run_column, job)
+            for job in submission_order(studies, threads)
+        }
+        col_ds = {c: started[c].result() for c in studies}
+        gain = started[GAIN_JOB].result()
     results: dict[str, dict[str, xr.Dataset]] = {}
     for col, ds in col_ds.items():
         parts = COLUMN_SPECS[col]
@@ -530,6 +532,27 @@ def _run_all(sc: Scale, out: Path, save_timing, log, progress, client):
             one.attrs["particles"] = sc.particles if parts.ensemble else 0
             results.setdefault(str(t), {})[col] = one
     return results, gain
+
+
+#: the Appendix B gain study's place in :func:`submission_order`
+GAIN_JOB = "appendix_b"
+
+
+def submission_order(columns, threads: int) -> list[str]:
+    """The order in which :func:`_run_all` starts its jobs on ``threads`` threads. On two or
+    more: the ensemble columns first, then Appendix B (an ensemble study too, but of fewer
+    runs), then the other columns; on one, Appendix B and then the columns as given (the
+    shortest results come first, and the total is the same).
+
+    Longest first, so that the short jobs fill in beside the long ones. Measured on a warm quick
+    reproduction (2 threads, ``docs/performance.md``, ninth session): started after Appendix B
+    (21 s), the ENKF column (44 s) ended last while the other thread stood idle for 31 s. The
+    order changes no result: each job's arrays depend only on its own inputs."""
+    columns = list(columns)
+    if threads <= 1:
+        return [GAIN_JOB, *columns]
+    ensemble = [c for c in columns if COLUMN_SPECS[c].ensemble]
+    return [*ensemble, GAIN_JOB, *(c for c in columns if c not in ensemble)]
 
 
 def _gain(sc: Scale, out: Path, save_timing, log) -> dict:
