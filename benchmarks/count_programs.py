@@ -15,7 +15,7 @@ from pathlib import Path
 
 def count(study) -> int:
     from urbannav.sim.model import build_city, build_model, study_capacity
-    from urbannav.sim.runners import pad_to, structure_key
+    from urbannav.sim.runners import structure_key
     from urbannav.sweeps.share import city_padding
 
     pad = city_padding(study)
@@ -23,9 +23,8 @@ def count(study) -> int:
     keys = set()
     for i, p in enumerate(study.points):
         city = build_city(p.scenario, p.base_dir)
-        if i in pad:
-            city = pad_to(city, pad[i])
-        keys.add(structure_key(build_model(p.scenario, city=city, capacity=cap)))
+        model = build_model(p.scenario, city=city, capacity=cap, pad=pad.get(i))
+        keys.add(structure_key(model))
     return len(keys)
 
 

@@ -2,7 +2,7 @@
 
 Forecast (RK4, dt = 0.01 s, process noise Q = 1e-4 I) + analysis with the paper's AHRS (every
 step: phi, theta, psi, p, q, r) and ADS (every 2nd step: h, V_T, alpha, beta), Table 4 sigmas,
-N = 1000 members. Ours: ``urbannav.filters.fusion`` (ENKF, ``variant="paper"``) in a
+N = 1000 members. Ours: ``urbannav.sim.fusion`` (ENKF, ``variant="paper"``) in a
 ``lax.scan``, ``vmap`` over Monte Carlo runs. Peers in the same process on the same model:
 FilterPy's ``EnsembleKalmanFilter`` (its predict calls ``fx`` once per member) and Stone Soup's
 ``EnsemblePredictor`` + ``EnsembleUpdater`` (its transition function gets the whole ensemble).
@@ -31,7 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from urbannav.filters.fusion import FusedSensor, make_filter
+from urbannav.sim.fusion import FusedSensor, make_filter
 from urbannav.vehicle import dynamics, integrate, params, trim
 
 DT = 0.01

@@ -39,11 +39,11 @@ import jax.numpy as jnp
 
 from urbannav.bench import _scenario
 from urbannav.filters import enkf as enkf_mod
-from urbannav.filters.fusion import make_filter
 from urbannav.sensors import delay_line
 from urbannav.sensors import models as smodels
 from urbannav.sensors import noise as snoise
 from urbannav.sim.closed_loop import _nees, environment, make_chunk_runner, make_truth_step
+from urbannav.sim.fusion import make_filter
 from urbannav.sim.model import build_model
 from urbannav.sim.montecarlo import run_keys
 from urbannav.vehicle import dynamics, guidance
@@ -100,7 +100,7 @@ def _model(kind: str, particles: int, steps: int):
 
 def _filter_like(m, **overrides):
     """The model's filter rebuilt with estimator overrides (same sensors, mode and options)."""
-    from urbannav.filters.fusion import FusedSensor
+    from urbannav.sim.fusion import FusedSensor
 
     f = m.filt
     sensors = tuple(

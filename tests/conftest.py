@@ -7,7 +7,7 @@ import tempfile
 
 os.environ.setdefault("JAX_ENABLE_X64", "1")
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
-# the persistent compilation cache (urbannav.compile_cache) goes to a per-session folder, never
+# the persistent compilation cache (urbannav.cache.xla) goes to a per-session folder, never
 # into the user's cache; made here in the pytest-xdist controller, before its workers start, so
 # that the workers share it (a program one worker compiled is read back by the other); the
 # workers inherit the variable and make none. The process that made it removes it when it exits
@@ -26,12 +26,12 @@ import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
-from urbannav import compile_cache  # noqa: E402
+from urbannav.cache import xla  # noqa: E402
 
 # every test, not only the CLI's, reads and writes the session's cache (same programs compiled
 # by different test modules or workers are compiled once)
-compile_cache.enable()
-# ... but not the store of compiled closed loops by structure (urbannav.sim.program_store): its
+xla.enable()
+# ... but not the store of compiled closed loops by structure (urbannav.cache.programs): its
 # key is the package's files, so a test that monkeypatches an engine function would be given
 # the unpatched program; the tests that exercise the store give it a folder of their own
 os.environ.pop("URBANNAV_PROGRAM_DIR", None)

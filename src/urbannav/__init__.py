@@ -2,19 +2,17 @@
 
 A reproduction and extension of Rufa & Atkins, "UAS Navigation in the Urban Environment:
 A Systems Analysis" (2016), with JAX as the numerical core.
+
+The package root is the top floor (docs/architecture.md, "Layers"): it re-exports the notebook
+API and imports nothing below that imports it back.
 """
 
-__version__ = "0.1.0"
+import importlib.metadata
 
-from urbannav.api import read_result, run  # noqa: E402
-from urbannav.config import Scenario, load_scenario  # noqa: E402
+from urbannav.api import read_result, run
+from urbannav.config import Scenario, load_scenario
+from urbannav.sweeps.execute import sweep
 
-
-def sweep(study, **kwargs):
-    """Run a trade study (see :func:`urbannav.sweeps.execute.sweep`); returns the Dataset."""
-    from urbannav.sweeps.execute import sweep as _sweep
-
-    return _sweep(study, **kwargs)
-
+__version__ = importlib.metadata.version("urbannav")
 
 __all__ = ["Scenario", "__version__", "load_scenario", "read_result", "run", "sweep"]

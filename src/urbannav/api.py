@@ -26,8 +26,9 @@ from urbannav.config import (
 )
 from urbannav.errors import InputError
 from urbannav.results.store import read_result
-from urbannav.sim.api import run_study
 from urbannav.sim.model import check_scenario
+from urbannav.sim.world import resolve
+from urbannav.sweeps.point import run_study
 
 
 def run(
@@ -67,7 +68,7 @@ def run(
     if seed is not None:
         extra["montecarlo.seed"] = seed
     try:
-        sc = scenario_from_dict(apply_overrides(data, extra), file=file)
+        sc = resolve(scenario_from_dict(apply_overrides(data, extra), file=file), base_dir)
         check_scenario(sc, base_dir)
     except InputError as err:
         if file and not err.file:

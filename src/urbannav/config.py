@@ -62,8 +62,9 @@ class CitySection(_Strict):
     )
     origin: list[float] | None = Field(
         None,
-        description="geodetic origin of the local frame [lat_deg, lon_deg, h_m] (WGS-84, "
-        "ellipsoidal height; default: the loaded data's own, Ann Arbor for generated cities)",
+        description="geodetic origin of the local frame [lat_deg, lon_deg, h_m] or "
+        "[lat_deg, lon_deg] (then h_m = 0) (WGS-84, ellipsoidal height; default: the loaded "
+        "data's own, Ann Arbor for generated cities)",
     )
 
     @field_validator("origin")
@@ -458,7 +459,9 @@ class MonteCarloSection(_Strict):
 
     runs: int = Field(500, ge=1)
     seed: int = Field(0, ge=0)
-    duration_s: float = Field(20.0, gt=0)
+    #: None only for a route scenario that does not give it, until the set-up layer gives it
+    #: the route's flight time (:func:`urbannav.sim.world.resolve`)
+    duration_s: float | None = Field(20.0, gt=0)
     dt_s: float = Field(0.01, gt=0, le=1.0)
     chunk_runs: int = Field(50, ge=1, description="runs per jitted chunk (memory)")
     precision: Literal["float32", "float64"] = "float32"
@@ -480,6 +483,8 @@ class MonteCarloSection(_Strict):
 
     @model_validator(mode="after")
     def _whole_steps(self) -> MonteCarloSection:
+        if self.duration_s is None:
+            return self
         n = self.duration_s / self.dt_s
         if abs(n - round(n)) > STEP_TOLERANCE * max(1.0, n) or round(n) < 1:
             raise ValueError(
@@ -489,6 +494,12 @@ class MonteCarloSection(_Strict):
 
     @property
     def n_steps(self) -> int:
+        if self.duration_s is None:
+            raise InputError(
+                "a route without duration_s gets its flight time when the scenario is set up "
+                "(urbannav.sim.world.resolve), not before",
+                field="montecarlo.duration_s",
+            )
         return int(round(self.duration_s / self.dt_s))
 
 
@@ -564,6 +575,16 @@ class Scenario(_Strict):
     def n_steps(self) -> int:
         return self.montecarlo.n_steps
 
+    @property
+    def duration_unset(self) -> bool:
+        """A route (``guidance.profile = "route"``) that does not give ``montecarlo.duration_s``:
+        the set-up layer gives it the route's flight time (:func:`urbannav.sim.world.resolve`;
+        that needs the city, which validation never builds)."""
+        mc = self.montecarlo
+        return self.guidance.profile == "route" and (
+            mc.duration_s is None or "duration_s" not in mc.model_fields_set
+        )
+
 
 class _SubFieldError(ValueError):
     """A rule broken by one key of the table being validated (its path is the table's + key)."""
@@ -606,33 +627,20 @@ def _format_validation_error(err: ValidationError, file: str) -> InputError:
 
 
 def scenario_from_dict(data: Mapping[str, Any], *, file: str = "") -> Scenario:
-    """Validate a plain mapping (the parsed TOML) into a :class:`Scenario`.
+    """Validate a plain mapping (the parsed TOML) into a :class:`Scenario` (the schema and the
+    cross-field rules only: no city is built, no route planned).
 
-    A route (``guidance.profile = "route"``) without ``montecarlo.duration_s`` gets the
-    route's flight time at its airspeed, floored to the recording grid
-    (:func:`urbannav.city.routing.default_duration_s`; this plans the route, so its errors
-    appear here)."""
+    A route (``guidance.profile = "route"``) without ``montecarlo.duration_s`` keeps it
+    ``None`` (:attr:`Scenario.duration_unset`): the set-up layer gives it the route's flight time
+    (:func:`urbannav.sim.world.resolve`), which needs the city."""
     try:
         s = Scenario.model_validate(data)
     except ValidationError as err:
         raise _format_validation_error(err, file) from None
-    if s.guidance.profile == "route" and "duration_s" not in s.montecarlo.model_fields_set:
-        from urbannav.city.routing import default_duration_s
-
-        try:
-            t = default_duration_s(s)
-        except InputError as err:
-            if not err.file:
-                err.file = file
-            raise
-        full = copy.deepcopy(dict(data))
-        mc = dict(full.get("montecarlo") or {})
-        mc["duration_s"] = t
-        full["montecarlo"] = mc
-        try:
-            s = Scenario.model_validate(full)
-        except ValidationError as err:
-            raise _format_validation_error(err, file) from None
+    if s.duration_unset and s.montecarlo.duration_s is not None:
+        s = s.model_copy(
+            update={"montecarlo": s.montecarlo.model_copy(update={"duration_s": None})}
+        )
     return s
 
 

@@ -5,8 +5,8 @@ import pytest
 
 from urbannav.city import generate
 from urbannav.city.classify import classify
-from urbannav.city.paths import path_from_spec, sinusoid
 from urbannav.errors import InputError
+from urbannav.report.paths import path_from_spec, sinusoid
 
 
 def flight(alt):

@@ -190,21 +190,24 @@ def test_route_duration_from_route_length(tmp_path):
     recording grid: 774.1 m / 30 m/s = 25.80 s -> 25.8 s (record every 0.1 s)."""
     from urbannav.city.routing import route_duration_s
     from urbannav.config import load_scenario
+    from urbannav.sim.world import build_city, resolve
 
     nodur = tmp_path / "nodur.toml"
     good = open(EXAMPLE).read().splitlines()
     nodur.write_text("\n".join(ln for ln in good if not ln.startswith("duration_s")))
-    s = load_scenario(nodur)
-    t_route = route_duration_s(s)
+    raw = load_scenario(nodur)  # validation builds no city: the duration is left to set-up
+    assert raw.duration_unset and raw.montecarlo.duration_s is None
+    s = resolve(raw)
+    t_route = route_duration_s(s, build_city(s))
     assert t_route == pytest.approx(774.1 / 30.0, abs=0.05)
     rec = s.output.record_every_steps * s.montecarlo.dt_s
     assert s.montecarlo.duration_s == pytest.approx(np.floor(t_route / rec) * rec, abs=1e-9)
     assert s.montecarlo.duration_s <= t_route and s.n_steps % s.output.record_every_steps == 0
     # a coarser recording grid floors further; an explicit duration is kept
-    s2 = load_scenario(nodur, ["output.record_every_steps=100"])
+    s2 = resolve(load_scenario(nodur, ["output.record_every_steps=100"]))
     assert s2.montecarlo.duration_s == pytest.approx(np.floor(t_route), abs=1e-9)
     s3 = load_scenario(nodur, ["montecarlo.duration_s=10.0"])
-    assert s3.montecarlo.duration_s == 10.0
+    assert not s3.duration_unset and resolve(s3) is s3 and s3.montecarlo.duration_s == 10.0
 
 
 def test_cli_render_route(tmp_path, capsys):
@@ -215,7 +218,7 @@ def test_cli_render_route(tmp_path, capsys):
 
 
 def test_route_path_matches_plan(realistic, ac):
-    from urbannav.city.paths import path_from_spec
+    from urbannav.report.paths import path_from_spec
 
     p = path_from_spec(f"route:{EXAMPLE}")
     assert p.shape[1] == 3 and np.allclose(p[0], [5.0, 0.0, 50.0])

@@ -22,9 +22,9 @@ import pytest
 from urbannav.cli.main import main
 from urbannav.config import load_scenario
 from urbannav.results.store import read_result
-from urbannav.sim.api import partial_dir_for
 from urbannav.sim.runners import RunnerCache
 from urbannav.sweeps import store
+from urbannav.sweeps.point import partial_dir_for
 from urbannav.sweeps.tasks import TaskCache
 
 TEST1 = Path(__file__).resolve().parents[2] / "scenarios" / "paper" / "test1.toml"

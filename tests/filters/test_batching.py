@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 from filters_testkit import Q_CV
 
-from urbannav.filters import ekf, enkf
-from urbannav.filters.fusion import FusedSensor, make_filter
+from urbannav.filters import enkf, gaussian
+from urbannav.filters.registry import ESTIMATORS
+from urbannav.sim.fusion import FusedSensor, make_filter
 
 SENSORS = (
     FusedSensor("vel", (2, 3), 1, 0, 0),
@@ -60,9 +61,10 @@ def _synthetic_run(filt, key, n_steps, step_fn=_nonlinear_step):
     return fs, out
 
 
-@pytest.mark.parametrize("kind", ["ekf", "enkf"])
+@pytest.mark.parametrize("kind", sorted(ESTIMATORS))
 def test_jit_vmap_over_100_runs_equals_loop_of_single_runs(kind):
-    opts = {"particles": 64, "enkf_variant": "exact-r"}  # the EKF ignores the ENKF's options
+    # every registered estimator; each takes its own keys (the ENKF's here) and ignores others'
+    opts = {"particles": 64, "enkf_variant": "exact-r"}
     filt = make_filter(kind, step_fn=_nonlinear_step, Q=Q_CV, sensors=SENSORS, options=opts)
     assert filt.n_slots == 2
     keys = jax.random.split(jax.random.key(42), 100)
@@ -120,7 +122,7 @@ def test_enkf_stays_finite_over_1e5_steps():
 
 
 def test_ekf_state_pytree_shapes():
-    st = ekf.init(jnp.zeros(12), jnp.eye(12), n_slots=2)
-    assert st.x.shape == (36,) and st.P.shape == (36, 36) and ekf.n_slots(st) == 2
+    st = gaussian.init(jnp.zeros(12), jnp.eye(12), n_slots=2)
+    assert st.x.shape == (36,) and st.P.shape == (36, 36) and gaussian.n_slots(st) == 2
     X = enkf.init(jax.random.key(0), jnp.zeros(12, jnp.float32), jnp.eye(12), 10, n_slots=1)
     assert X.X.shape == (24, 10) and X.X.dtype == jnp.float32

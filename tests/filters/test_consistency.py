@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 from scipy.stats import chi2
 
-from urbannav.filters.fusion import FusedSensor, make_filter
+from urbannav.sim.fusion import FusedSensor, make_filter
 from urbannav.vehicle import dynamics, integrate, params, trim
 
 DT = 0.01

@@ -19,9 +19,9 @@ from filters_testkit import (
 )
 
 from urbannav.errors import InputError
-from urbannav.filters import ekf
-from urbannav.filters.fusion import FusedSensor, make_filter
+from urbannav.filters import ekf, gaussian
 from urbannav.sensors.schedule import Schedule, max_in_flight, slot_of
+from urbannav.sim.fusion import FusedSensor, make_filter
 
 N = 40
 X0 = np.array([0.0, 0.0, 2.0, 1.0])
@@ -172,16 +172,16 @@ def test_number_of_slots_is_sufficient_and_minimal():
 
 
 def test_clone_copies_state_and_cross_covariance_and_release_marginalises():
-    st = ekf.init(jnp.arange(4.0), jnp.diag(jnp.arange(1.0, 5.0)), n_slots=2)
+    st = gaussian.init(jnp.arange(4.0), jnp.diag(jnp.arange(1.0, 5.0)), n_slots=2)
     st = ekf.predict(st, jnp.ones(2), linear_step, jnp.asarray(Q_CV))
-    c = ekf.clone(st, 1)
+    c = gaussian.clone(st, 1)
     np.testing.assert_array_equal(c.x[8:], st.x[:4])
     np.testing.assert_allclose(c.P[8:, 8:], st.P[:4, :4])
     np.testing.assert_allclose(c.P[:4, 8:], st.P[:4, :4])
     assert bool(c.occupied[1]) and not bool(c.occupied[0])
-    same = ekf.clone(st, 1, jnp.asarray(False))
+    same = gaussian.clone(st, 1, jnp.asarray(False))
     np.testing.assert_array_equal(same.P, st.P)
-    r = ekf.release(c, 1)
+    r = gaussian.release(c, 1)
     np.testing.assert_array_equal(r.P[:8, :8], c.P[:8, :8])
     assert np.all(np.asarray(r.P[8:]) == 0) and not bool(r.occupied[1])
 

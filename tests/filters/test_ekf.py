@@ -8,7 +8,7 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 from filters_testkit import A_CV, B_CV, Q_CV, linear_step, simulate_linear
 
-from urbannav.filters import ekf
+from urbannav.filters import ekf, gaussian
 
 
 def _data(seed=0, n=60):
@@ -46,7 +46,7 @@ def _run_ours(x0, P0, us, H, sig, zs, valid):
         st, info = ekf.update(st, z, jnp.asarray(H), sig, v)
         return st, (st.x, st.P, info.nis)
 
-    st0 = ekf.init(jnp.asarray(x0), jnp.asarray(P0))
+    st0 = gaussian.init(jnp.asarray(x0), jnp.asarray(P0))
     _, (X, P, nis) = jax.lax.scan(body, st0, (jnp.asarray(us), jnp.asarray(zs), jnp.asarray(valid)))
     return np.asarray(X), np.asarray(P), np.asarray(nis)
 
@@ -83,7 +83,7 @@ def test_ekf_equals_filterpy_kalmanfilter():
 
 
 def test_idx_and_H_forms_agree_and_stacking_equals_sequential():
-    st = ekf.init(jnp.array([1.0, 2.0, 0.5, -0.3]), jnp.diag(jnp.array([2.0, 1.0, 0.5, 0.3])))
+    st = gaussian.init(jnp.array([1.0, 2.0, 0.5, -0.3]), jnp.diag(jnp.array([2.0, 1.0, 0.5, 0.3])))
     st = ekf.predict(st, jnp.zeros(2), linear_step, jnp.asarray(Q_CV))
     z = jnp.array([1.3, 0.1])
     sig = jnp.array([0.4, 0.2])
@@ -101,8 +101,8 @@ def test_idx_and_H_forms_agree_and_stacking_equals_sequential():
 
 
 def test_invalid_update_is_identity_and_nan_safe():
-    st = ekf.init(jnp.array([1.0, 2.0, 0.5, -0.3]), jnp.eye(4), n_slots=1)
-    st = ekf.clone(st, 0)
+    st = gaussian.init(jnp.array([1.0, 2.0, 0.5, -0.3]), jnp.eye(4), n_slots=1)
+    st = gaussian.clone(st, 0)
     z = jnp.array([jnp.nan, jnp.nan])
     out, info = ekf.update(st, z, (0, 1), jnp.array([jnp.nan, 0.0]), False, slot=0)
     np.testing.assert_array_equal(out.x, st.x)
@@ -120,7 +120,7 @@ def test_predict_jacobian_is_that_of_the_discrete_step():
     P0 = jnp.array([[0.3, 0.05], [0.05, 0.2]])
     Q = 1e-3 * jnp.eye(2)
     u = jnp.array([0.5])
-    st = ekf.predict(ekf.init(x0, P0), u, step, Q)
+    st = ekf.predict(gaussian.init(x0, P0), u, step, Q)
     eps = 1e-6
     F = np.stack(
         [

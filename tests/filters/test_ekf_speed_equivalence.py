@@ -15,9 +15,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from urbannav.filters import ekf
-from urbannav.filters.fusion import FusedSensor, make_filter
-from urbannav.filters.interface import MeasModel
+from urbannav.filters import ekf, gaussian
+from urbannav.measurement import MeasModel
+from urbannav.sim.fusion import FusedSensor, make_filter
 from urbannav.vehicle import dynamics, integrate, params, trim
 
 NX = 5
@@ -29,7 +29,7 @@ def _state(seed=0, n_slots=1):
     A = rng.normal(size=(n, n))
     P = A @ A.T / n + 0.1 * np.eye(n)
     x = rng.normal(size=n)
-    return ekf.EKFState(jnp.asarray(x), jnp.asarray(P), jnp.ones((n_slots,), bool))
+    return gaussian.GaussianState(jnp.asarray(x), jnp.asarray(P), jnp.ones((n_slots,), bool))
 
 
 @pytest.mark.parametrize("slot", [None, 0, "traced"])
@@ -124,7 +124,7 @@ def test_predict_covariance_matches_finite_difference_jacobian(aircraft):
     A = rng.normal(size=(12, 12))
     P0 = A @ A.T / 12 + 0.01 * np.eye(12)
     Q = 1e-4 * np.eye(12)
-    out = ekf.predict(ekf.init(x0, jnp.asarray(P0)), u, step, jnp.asarray(Q))
+    out = ekf.predict(gaussian.init(x0, jnp.asarray(P0)), u, step, jnp.asarray(Q))
     eps = 1e-6 * np.maximum(1.0, np.abs(np.asarray(x0)))
     F = np.empty((12, 12))
     for j in range(12):

@@ -11,7 +11,7 @@ import pytest
 
 from urbannav.errors import InputError
 from urbannav.filters import enkf
-from urbannav.filters.fusion import FusedSensor, make_filter
+from urbannav.sim.fusion import FusedSensor, make_filter
 from urbannav.vehicle import dynamics, integrate, params, trim
 
 DEG = np.pi / 180

@@ -23,7 +23,7 @@ from pydantic import ValidationError
 
 from urbannav.errors import InputError
 from urbannav.filters import ekf, enkf, registry, ukf
-from urbannav.filters.interface import MeasModel
+from urbannav.measurement import MeasModel
 
 
 class Sensor(NamedTuple):

@@ -1,4 +1,4 @@
-"""``urbannav.compile_cache``: the processes a command starts (local Dask workers) use its cache,
+"""``urbannav.cache.xla``: the processes a command starts (local Dask workers) use its cache,
 and ``URBANNAV_NO_COMPILE_CACHE`` turns off the one a parent exported. Each case runs in a fresh
 interpreter, so this process's JAX configuration is never touched."""
 
@@ -12,8 +12,8 @@ import sys
 CHILD = """
 import json, subprocess, sys
 import jax
-from urbannav import compile_cache
-got = compile_cache.enable()
+from urbannav.cache import xla
+got = xla.enable()
 seen = subprocess.run(
     [sys.executable, "-c",
      "import json, jax; c = jax.config; print(json.dumps([c.jax_compilation_cache_dir, "

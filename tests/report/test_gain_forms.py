@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from urbannav.filters import enkf
-from urbannav.filters.fusion import FusedSensor, make_filter, step_keys
 from urbannav.filters.gain_reference import FORMS, normalised_gain_error
 from urbannav.report import gain_forms
+from urbannav.sim.fusion import FusedSensor, make_filter, step_keys
 
 
 def test_normalised_error_on_a_hand_computed_2x2_case():

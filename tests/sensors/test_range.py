@@ -12,11 +12,11 @@ import pytest
 
 from urbannav.cli.main import main
 from urbannav.config import load_scenario
-from urbannav.filters import ekf
-from urbannav.filters.fusion import FusedSensor, make_filter
+from urbannav.filters import ekf, gaussian
 from urbannav.sensors import models, suite
 from urbannav.sensors.suite import SensorConfig, build_suite
 from urbannav.sim.closed_loop import make_chunk_runner
+from urbannav.sim.fusion import FusedSensor, make_filter
 from urbannav.sim.model import build_model
 from urbannav.sim.montecarlo import run_keys
 
@@ -75,7 +75,7 @@ def test_ekf_update_equals_an_independent_numpy_ekf():
     for _ in range(5):
         x, P = _random_prior(rng)
         z = np.linalg.norm(x[:3][None] - np.asarray(BEACONS), axis=1) + rng.standard_normal(3)
-        st = ekf.init(jnp.asarray(x), jnp.asarray(P))
+        st = gaussian.init(jnp.asarray(x), jnp.asarray(P))
         sig = jnp.full((3,), 2.0)
         out, info = ekf.update_model(st, inst.meas_model(), jnp.asarray(z), sig, True)
         x_ref, P_ref, nis_ref = _numpy_ekf_update(x, P, z, BEACONS, 2.0)

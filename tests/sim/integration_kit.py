@@ -103,7 +103,7 @@ def study(runners, scenario):
     compile their own (the cache keys on the option only since the role-interfaces work;
     test_integration_options.py checks that it does)."""
     from urbannav.config import dump_scenario
-    from urbannav.sim.api import run_study
+    from urbannav.sweeps.point import run_study
 
     assert not scenario.vehicle.truth_process_noise
     key = (dump_scenario(scenario),)

@@ -55,8 +55,8 @@ def run() -> None:
     # a model built while the mode is off has float32 arrays: refused, not mislabelled
     from urbannav.config import load_scenario
     from urbannav.errors import InputError
-    from urbannav.sim.api import run_study
     from urbannav.sim.model import build_model
+    from urbannav.sweeps.point import run_study
 
     s64 = load_scenario(test1, ["montecarlo.precision=float64", "montecarlo.duration_s=0.1"])
     with warnings.catch_warnings():

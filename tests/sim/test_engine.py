@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from urbannav.config import load_scenario
-from urbannav.sim.api import partial_dir_for, run_study
 from urbannav.sim.model import build_model
 from urbannav.sim.montecarlo import simulate
+from urbannav.sweeps.point import partial_dir_for, run_study
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "scenarios" / "paper"

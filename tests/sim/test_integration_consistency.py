@@ -20,7 +20,7 @@ import pytest
 from integration_kit import paper, rms_and_se, study
 
 from urbannav.results.metrics import estimation_error, nees_band
-from urbannav.sim.api import run_study
+from urbannav.sweeps.point import run_study
 
 Z = 2.5
 MATCHED_RUNS = 64

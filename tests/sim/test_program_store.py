@@ -1,4 +1,4 @@
-"""The store of compiled closed loops by structure (urbannav.sim.program_store), on the engine's
+"""The store of compiled closed loops by structure (urbannav.cache.programs), on the engine's
 path: ``RunnerCache`` -> ``StoredRunner`` -> ``compute_runs``, and across processes."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from urbannav.bench import _scenario
-from urbannav.sim import program_store as ps
+from urbannav.cache import programs as ps
 from urbannav.sim.model import build_model
 from urbannav.sim.montecarlo import compute_runs
 from urbannav.sim.runners import RunnerCache, structure_key
@@ -125,7 +125,7 @@ def test_another_process_reads_the_program_back(model, reference, tmp_path):
         jax.config.update("jax_enable_x64", True)
         import numpy as np
         from urbannav.bench import _scenario
-        from urbannav.sim import program_store as ps
+        from urbannav.cache import programs as ps
         from urbannav.sim.model import build_model
         from urbannav.sim.montecarlo import compute_runs
         from urbannav.sim.runners import RunnerCache

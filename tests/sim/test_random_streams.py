@@ -2,7 +2,7 @@
 
 The draws are composed exactly as the engine composes them (``sim.montecarlo.run_keys`` ->
 ``sim.streams.run_streams`` -> ``streams.step_key`` -> ``fusion.step_keys`` ->
-``enkf.process_noise`` / ``enkf.standard_normal`` for the ensemble members,
+``enkf.process_noise`` / ``threefry.standard_normal`` for the ensemble members,
 ``sensors.noise.sensor_key`` / ``acquisition_key`` -> ``sensors.models.measure`` for the
 sensors). Checked:
 
@@ -28,10 +28,10 @@ import pytest
 from jax.extend.random import threefry_2x32
 from scipy import stats
 
-from urbannav.filters import enkf, fusion
+from urbannav.filters import enkf, threefry
 from urbannav.sensors import build_suite, make_env, models, paper_suite
 from urbannav.sensors import noise as snoise
-from urbannav.sim import streams
+from urbannav.sim import fusion, streams
 from urbannav.sim.montecarlo import run_keys
 
 NX = 12
@@ -53,7 +53,7 @@ def _filter_draws(seed: int, dtype):
         def at(k):
             ks = fusion.step_keys(streams.step_key(st.filter, k), N_SENSORS)
             w = enkf.process_noise(ks[0], jnp.ones((NX,), dtype), NX, M, dtype)
-            v = enkf.standard_normal(ks[1], (6, M), dtype)
+            v = threefry.standard_normal(ks[1], (6, M), dtype)
             t = jax.random.normal(streams.step_key(st.truth, k), (NX,), dtype)
             return w, v, t
 
@@ -125,7 +125,7 @@ def test_fused_threefry_words_equal_jax_threefry_bit_for_bit():
     for seed in (0, 7, 2016):
         kd = jax.random.key_data(jax.random.PRNGKey(seed))
         for n in (1, 2, 7, 12 * 64, 1001):
-            ours = np.asarray(enkf.threefry_words(kd, n))
+            ours = np.asarray(threefry.threefry_words(kd, n))
             # JAX pads an odd count with a zero counter and drops the extra word
             ref = np.asarray(threefry_2x32(kd, jnp.arange(n, dtype=jnp.uint32)))
             assert np.array_equal(ours, ref), (seed, n)

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 
 from urbannav.config import load_scenario
-from urbannav.sim.api import run_study
+from urbannav.sweeps.point import run_study
 
 PAPER = Path(__file__).resolve().parents[2] / "scenarios" / "paper"
 REC = ["output.record_every_steps=20"]

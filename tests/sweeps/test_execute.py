@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import urbannav
-from urbannav.sim.api import run_study
 from urbannav.sweeps import load_study, local_cluster, open_result
+from urbannav.sweeps.point import run_study
 from urbannav.sweeps.store import task_log_entries
 
 RUN_VARS = ("truth", "estimate", "std", "nees", "alt_class", "sl_class")

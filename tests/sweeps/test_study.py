@@ -139,3 +139,17 @@ def test_check_validates_without_running(tiny_study, tmp_path, capsys):
         assert ex.code in (0, None)
     assert "2 points" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_check_needs_no_output_folder(tiny_study, tmp_path, capsys, monkeypatch):
+    """``--check`` validates every point and runs nothing, so it needs no ``-o`` (issue 29);
+    without ``--check`` a missing ``-o`` is one line, exit 2, and nothing is written."""
+    monkeypatch.chdir(tmp_path)
+    try:
+        main(["sweep", str(tiny_study), "--check"])
+    except SystemExit as ex:  # pragma: no cover - typer may exit 0
+        assert ex.code in (0, None)
+    assert "2 points" in capsys.readouterr().err
+    code, err = _exit(["sweep", str(tiny_study)], capsys)
+    assert code == 2 and "-o" in err and len(err.strip().splitlines()) == 1, err
+    assert sorted(tmp_path.iterdir()) == [tiny_study]  # nothing written beside the study

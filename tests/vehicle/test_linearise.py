@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from urbannav.filters import ekf
+from urbannav.filters import ekf, gaussian
 from urbannav.sim.model import process_steps
 from urbannav.vehicle import dynamics, integrate, linearise
 
@@ -134,7 +134,7 @@ def test_engine_process_model_gives_the_ekf_predicted_covariance(ac, level, seed
     B = rng.normal(size=(12, 12))
     P0 = B @ B.T / 12 + 0.01 * np.eye(12)
     Q = 1e-4 * np.eye(12)
-    state = ekf.init(x0, jnp.asarray(P0), n_slots=1)  # with a clone block, as the engine's
+    state = gaussian.init(x0, jnp.asarray(P0), n_slots=1)  # with a clone block, as the engine's
     out = ekf.predict(state, u, step_fn, jnp.asarray(Q))
     F = np.empty((12, 12))
     for j in range(12):

@@ -12,6 +12,7 @@ import pytest
 
 from urbannav.errors import InputError
 from urbannav.states import PHI, XE, XN, H
+from urbannav.vehicle import path as vpath
 from urbannav.vehicle import route as rt
 
 DT = 0.01
@@ -37,7 +38,7 @@ def test_geometry_fillets_and_radius(ac, flown):
     r, plan, _, _ = flown
     fil = [p.fillet for p in r.path.pieces if p.kind == "fillet"]
     assert len(fil) == 2
-    R_min = rt.min_turn_radius_m(30.0, math.radians(BANK), ac.g_mps2)
+    R_min = vpath.min_turn_radius_m(30.0, math.radians(BANK), ac.g_mps2)
     assert R_min == pytest.approx(900.0 / (9.81 * math.tan(math.radians(30.0))), rel=1e-3)
     for f in fil:
         assert f.radius_m >= R_min  # never tighter than the bank limit
@@ -75,7 +76,7 @@ def test_commands_are_consistent(flown):
     # planned bank within the limit, and reaching it in the tightest turn
     assert np.degrees(np.max(np.abs(c[:, PHI]))) <= BANK
     assert np.degrees(np.max(np.abs(c[:, PHI]))) == pytest.approx(
-        BANK - rt.BANK_MARGIN_DEG, abs=0.05
+        BANK - vpath.BANK_MARGIN_DEG, abs=0.05
     )
     # the gain acts on the cross-track error: K_N / K_E = -tan(chi) on the eastbound leg
     k = np.argmin(np.abs(c[:, XN] - 400.0) + np.abs(c[:, XE] - 200.0))

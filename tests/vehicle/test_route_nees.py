@@ -9,7 +9,7 @@ import numpy as np
 
 from urbannav.config import load_scenario
 from urbannav.results.metrics import fraction_in_band, nees_band
-from urbannav.sim.api import run_study
+from urbannav.sweeps.point import run_study
 
 EXAMPLE = "scenarios/examples/realistic_route.toml"
 

@@ -60,7 +60,7 @@ def test_levels_and_intensities_by_hand():
     sw = 0.1 * 30 * 1852 / 3600  # 1.5433 m/s
     assert p.sigma_w == pytest.approx(sw, rel=1e-12)
     assert p.sigma_u == pytest.approx(sw / den**0.4, rel=1e-12)
-    assert p.sigma_u == pytest.approx(2.4594, rel=1e-4)  # by hand: 1.5433 / 0.31200^0.4
+    assert p.sigma_u == pytest.approx(2.4592, rel=1e-5)  # by hand: 1.54333 / 0.312007^0.4
     assert p.L_u == pytest.approx(h_ft / den**1.2 * 0.3048, rel=1e-12)
     assert p.L_w == pytest.approx(50.0, rel=1e-12)
     # the form's altitude range: below 10 ft the 10 ft values

@@ -83,10 +83,13 @@ def test_wind_rate_enters_air_relative_equations_as_minus_RT_wdot(ac, level):
 
 
 def test_angular_gusts_act_on_aerodynamic_rates_only(ac, level):
-    """With (p_g, q_g, r_g) = (p, q, r) the aerodynamic damping sees zero rates: q_dot equals
-    the rate-free pitching moment plus the gyroscopic terms (B&M Eq. 3.13)."""
+    """With (p_g, q_g, r_g) = (p, -q, -r) the aerodynamic damping sees zero rates (the
+    air-relative rates are p - p_g, q + q_g, r + r_g in MIL-F-8785C's convention; the signs
+    from first principles in test_gust_rate_signs.py): q_dot equals the rate-free pitching
+    moment plus the gyroscopic terms (B&M Eq. 3.13)."""
     x = np.asarray(level.x) + np.array([0, 0, 0, 0, 0, 0, 0, 0, 0, 0.2, 0.1, -0.15])
-    f = np.asarray(dynamics.derivatives(x, level.u, ac, None, None, x[9:12]))
+    g_cancel = x[9:12] * np.array([1.0, -1.0, -1.0])
+    f = np.asarray(dynamics.derivatives(x, level.u, ac, None, None, g_cancel))
     x0 = x.copy()
     x0[9:12] = 0
     f_still = np.asarray(dynamics.derivatives(x0, level.u, ac))

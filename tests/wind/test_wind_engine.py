@@ -14,8 +14,8 @@ import pytest
 
 from urbannav.config import load_scenario
 from urbannav.results.metrics import nees_band
-from urbannav.sim.api import run_study
 from urbannav.sim.model import build_model
+from urbannav.sweeps.point import run_study
 
 EXAMPLE = "scenarios/examples/wind_open_gps.toml"
 
@@ -84,9 +84,10 @@ def test_controller_tracks_the_path_in_moderate_turbulence(turbulent):
     """Moderate Dryden turbulence (W20 = 30 kt: sigma_u = sigma_v = 2.0, sigma_w = 1.5 m/s at
     125 m), no steady wind, unknown to the EKF (AHRS, ADS, GPS): the aircraft stays near the
     centreline (x_E = 0), its altitude (125 m) and airspeed. Measured (8 runs, 10 s, 2-core
-    CPU): max |x_E| 17.3 m (the slow lateral gust, L_v / V = 9 s, acts as an unmodelled
-    crosswind the filter's small Q does not let GPS correct), max |h - 125| 6.4 m, max
-    |V_T - 30| 2.3 m/s; see docs/wind.md (with the wind estimated, 1 of these 8 runs is lost)."""
+    CPU, after the gust-rate sign fix of 2026-12-21): max |x_E| 17.6 m (the slow lateral gust,
+    L_v / V = 9 s, acts as an unmodelled crosswind the filter's small Q does not let GPS
+    correct), max |h - 125| 6.3 m, max |V_T - 30| 2.3 m/s; see docs/wind.md (with the wind
+    estimated, 1 of these 8 runs is lost)."""
     sc, ds = turbulent
     x = ds.truth.values
     gust = ds.wind_truth.values

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from urbannav.city.model import Block, Building, City, make_city
+from urbannav.city.projection import local_transformer
 from urbannav.errors import InputError
 
 MAX_VERTICES = 64
@@ -84,10 +85,7 @@ def _footprints(geom) -> list[np.ndarray]:
 
 
 def _projector(lon0: float, lat0: float):
-    from pyproj import Transformer
-
-    local = f"+proj=tmerc +lat_0={lat0} +lon_0={lon0} +k=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=m"
-    return Transformer.from_crs("EPSG:4326", local, always_xy=True)
+    return local_transformer(lon0, lat0)
 
 
 def derive_blocks(

@@ -27,9 +27,11 @@ import numpy as np
 
 from urbannav.city import streets as st
 from urbannav.city.model import City
+from urbannav.city.projection import local_transformer
 from urbannav.errors import InputError
+from urbannav.vehicle import path as vpath
 from urbannav.vehicle import route as rt
-from urbannav.vehicle.params import AircraftParams
+from urbannav.vehicle.params import AircraftParams, aircraft
 
 
 @dataclass
@@ -53,10 +55,7 @@ def lonlat_to_local(city: City, lon: float, lat: float, field: str) -> np.ndarra
             "cities take local [x_N, x_E] metres",
             field=field,
         )
-    from pyproj import Transformer
-
-    local = f"+proj=tmerc +lat_0={lat0} +lon_0={lon0} +k=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=m"
-    e, n = Transformer.from_crs("EPSG:4326", local, always_xy=True).transform(lon, lat)
+    e, n = local_transformer(lon0, lat0).transform(lon, lat)
     return np.array([n, e], float)
 
 
@@ -131,9 +130,9 @@ def _fit_corners(
     t_min = np.zeros(m)  # tangent length of each corner's tightest fillet
     for i in range(1, m - 1):
         a_in = math.atan2(*(W0[i] - W0[i - 1])[::-1])
-        dl = float(rt.wrap_pi(math.atan2(*(W0[i + 1] - W0[i])[::-1]) - a_in))
-        if abs(dl) >= 1e-4 and abs(dl) < math.radians(rt.MAX_TURN_DEG):
-            t_min[i] = rt.make_fillet(dl, kmax, V, g, p_max).tangent_m
+        dl = float(vpath.wrap_pi(math.atan2(*(W0[i + 1] - W0[i])[::-1]) - a_in))
+        if abs(dl) >= 1e-4 and abs(dl) < math.radians(vpath.MAX_TURN_DEG):
+            t_min[i] = vpath.make_fillet(dl, kmax, V, g, p_max).tangent_m
     n_pass = 3
     for i_pass in range(n_pass):
         for i in range(1, m - 1):
@@ -142,7 +141,9 @@ def _fit_corners(
             dmax = max(net.half_width_at(W0[i]) - clearance_m, 0.0)
             d_in0 = _unit(W0[i] - W[i - 1])
             d_out0 = _unit(W[i + 1] - W0[i])
-            delta0 = float(rt.wrap_pi(math.atan2(d_out0[1], d_out0[0]) - math.atan2(*d_in0[::-1])))
+            delta0 = float(
+                vpath.wrap_pi(math.atan2(d_out0[1], d_out0[0]) - math.atan2(*d_in0[::-1]))
+            )
             if abs(delta0) < 1e-4:
                 W[i], kap[i], T[i] = W0[i], kmax, 0.0
                 continue
@@ -156,8 +157,8 @@ def _fit_corners(
                     d_in = _unit(Wi - W[i - 1])
                     d_out = _unit(W[i + 1] - Wi)
                     chi_in = math.atan2(d_in[1], d_in[0])
-                    delta = float(rt.wrap_pi(math.atan2(d_out[1], d_out[0]) - chi_in))
-                    f = rt.make_fillet(
+                    delta = float(vpath.wrap_pi(math.atan2(d_out[1], d_out[0]) - chi_in))
+                    f = vpath.make_fillet(
                         delta, kmax / fac, V, g, p_max, what=seg_names[i - 1],
                         field=f"guidance.route.segment[{i - 1}]",
                     )  # fmt: skip
@@ -307,7 +308,7 @@ def route_in_city(
     mark_s = cum[marks]
     d = np.diff(poly, axis=0)
     ang = np.arctan2(d[:, 1], d[:, 0])
-    turn = np.abs(rt.wrap_pi(np.diff(ang)))
+    turn = np.abs(vpath.wrap_pi(np.diff(ang)))
     keep = np.r_[True, turn > math.radians(0.5), True]
     poly = poly[keep]
     labels = [""] * len(poly)
@@ -316,7 +317,7 @@ def route_in_city(
         if keep[mk]:
             labels[int(idx_of[mk])] = f.removeprefix("guidance.route.")
     seg_names = _segment_names(poly, labels)
-    kmax = rt.kappa_at_bank(params, V, math.radians(g.bank_max_deg - rt.BANK_MARGIN_DEG))
+    kmax = rt.kappa_at_bank(params, V, math.radians(g.bank_max_deg - vpath.BANK_MARGIN_DEG))
     alt_leg = np.full(len(poly) - 1, min(alts))
     W, kap = _fit_corners(
         poly, alt_leg, net, obs, V=V, g=float(params.g_mps2),
@@ -346,22 +347,6 @@ def route_in_city(
     return CityRoute(route, W, seg_names, mc, net.corridor)
 
 
-_CITY_CACHE: dict[str, City] = {}
-
-
-def _city_of(scenario) -> City:
-    import json
-
-    from urbannav.sim.model import build_city, city_spec
-
-    key = json.dumps(city_spec(scenario), sort_keys=True, default=str)
-    if key not in _CITY_CACHE:
-        if len(_CITY_CACHE) > 4:
-            _CITY_CACHE.clear()
-        _CITY_CACHE[key] = build_city(scenario)
-    return _CITY_CACHE[key]
-
-
 def osm_path_of(scenario) -> str | None:
     """The OSM extract behind a scenario's city (its ways are the street network), or None."""
     c = scenario.city
@@ -372,45 +357,26 @@ def osm_path_of(scenario) -> str | None:
     return None
 
 
-def route_duration_s(scenario, params: AircraftParams | None = None) -> float:
-    """Time (s) to fly the scenario's route at its airspeed (the default duration a route
-    should get; see docs/routes.md)."""
-    from urbannav.vehicle.params import aircraft
-
+def route_duration_s(scenario, city: City, params: AircraftParams | None = None) -> float:
+    """Time (s) to fly the scenario's route in ``city`` (the scenario's) at its airspeed (the
+    default duration a route gets, :func:`urbannav.sim.world.default_duration_s`; see
+    docs/routes.md)."""
     params = params or aircraft(scenario.vehicle.params, **scenario.vehicle.overrides)
-    cr = route_in_city(scenario.guidance, _city_of(scenario), params,
+    cr = route_in_city(scenario.guidance, city, params,
                        osm_path=osm_path_of(scenario))  # fmt: skip
     return cr.route.duration_s()
 
 
-def default_duration_s(scenario, params: AircraftParams | None = None) -> float:
-    """The duration a route scenario gets when ``montecarlo.duration_s`` is not given: the
-    route's flight time at its airspeed, floored to the recording grid
-    (``record_every_steps * dt_s``), so that the flight ends on a record and never flies past
-    the route's end."""
-    mc = scenario.montecarlo
-    rec = scenario.output.record_every_steps * mc.dt_s
-    t_route = route_duration_s(scenario, params)
-    n_rec = math.floor(t_route / rec + 1e-9)
-    if n_rec < 1:
-        raise InputError(
-            f"the route takes {t_route:.2f} s, shorter than one record ({rec:g} s)",
-            field="guidance.route",
-        )
-    return round(n_rec * rec, 9)
-
-
-def check_route(scenario, params: AircraftParams | None = None) -> None:
-    """All checks of a route scenario without the guidance plan (cheap: for ``validate``)."""
-    from urbannav.vehicle.params import aircraft
-
+def check_route(scenario, city: City, params: AircraftParams | None = None) -> None:
+    """All checks of a route scenario in ``city`` (the scenario's) without the guidance plan
+    (cheap: for ``validate``)."""
     params = params or aircraft(scenario.vehicle.params, **scenario.vehicle.overrides)
-    checked_route(scenario, params)
+    checked_route(scenario, params, city=city)
 
 
-def plan_for_scenario(scenario, params: AircraftParams, *, city: City | None = None):
-    """The guidance plan of a ``profile = "route"`` scenario (``n_steps + 1`` steps), after the
-    checks of :func:`checked_route`."""
+def plan_for_scenario(scenario, params: AircraftParams, *, city: City):
+    """The guidance plan of a ``profile = "route"`` scenario (``n_steps + 1`` steps) in ``city``
+    (the scenario's, unpadded), after the checks of :func:`checked_route`."""
     route = checked_route(scenario, params, city=city)
     mc = scenario.montecarlo
     g = scenario.guidance
@@ -418,20 +384,18 @@ def plan_for_scenario(scenario, params: AircraftParams, *, city: City | None = N
                          rho_bar=g.rho_bar)  # fmt: skip
 
 
-def checked_route(scenario, params: AircraftParams, *, city: City | None = None):
-    """The scenario's route after the checks: the route in the city (:func:`route_in_city`),
+def checked_route(scenario, params: AircraftParams, *, city: City):
+    """The scenario's route after the checks: the route in ``city`` (:func:`route_in_city`),
     the initial state on the route's start (position 2 m, heading 3 deg, altitude 1 m), and
-    ``montecarlo.duration_s`` set (the engine's step count comes from it; loading a scenario
-    without it fills in :func:`default_duration_s`)."""
+    ``montecarlo.duration_s`` set (the engine's step count comes from it; the set-up layer fills
+    it in for a scenario without it, :func:`urbannav.sim.world.resolve`)."""
     g = scenario.guidance
     mc = scenario.montecarlo
-    city = _city_of(scenario) if city is None else city
-    flight_m = mc.duration_s * g.airspeed_mps
+    flight_m = (mc.duration_s or 0.0) * g.airspeed_mps
     cr = route_in_city(g, city, params, osm_path=osm_path_of(scenario), flight_m=flight_m)
     route = cr.route
     t_route = route.duration_s()
-    given = "montecarlo" in scenario.model_fields_set and "duration_s" in mc.model_fields_set
-    if not given:
+    if scenario.duration_unset:
         rec = scenario.output.record_every_steps * mc.dt_s
         t_set = math.floor(t_route / rec + 1e-9) * rec
         raise InputError(
@@ -444,7 +408,7 @@ def checked_route(scenario, params: AircraftParams, *, city: City | None = None)
     h0 = route.altitude.h0
     h_init = g.alt_m if x0.h is None else x0.h
     off = float(np.hypot(x0.x_N - pos[0, 0], x0.x_E - pos[0, 1]))
-    dpsi = abs(float(rt.wrap_pi(x0.psi - chi[0])))
+    dpsi = abs(float(vpath.wrap_pi(x0.psi - chi[0])))
     if off > 2.0 or dpsi > math.radians(3.0) or abs(h_init - h0) > 1.0:
         raise InputError(
             f"the aircraft must start on the route: set x_N = {pos[0, 0]:.3f}, x_E = "

@@ -35,6 +35,7 @@ from functools import lru_cache
 import numpy as np
 
 from urbannav.city.model import City
+from urbannav.city.projection import local_transformer
 from urbannav.errors import InputError
 
 #: Fillet radii tried at a street corner, in units of the bank-limited R_min (largest first).
@@ -171,15 +172,13 @@ def network_from_osm(
     canyon_half_width_m: float = CANYON_HALF_WIDTH_M,
 ) -> StreetNetwork:
     """The ways of an OSM extract as a network in the city's local frame (module doc)."""
-    from pyproj import Transformer
     from shapely.geometry import LineString
     from shapely.ops import unary_union
 
     lon0, lat0 = (float(v) for v in city.origin_lonlat)
     if not (math.isfinite(lon0) and math.isfinite(lat0)):
         raise InputError("the city has no geodetic origin (not loaded data)", field="city")
-    local = f"+proj=tmerc +lat_0={lat0} +lon_0={lon0} +k=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=m"
-    tr = Transformer.from_crs("EPSG:4326", local, always_xy=True)
+    tr = local_transformer(lon0, lat0)
     raw = _osm_edges(str(path), network_type)
     nodes: dict[tuple, int] = {}
     xy_nodes: list[np.ndarray] = []

@@ -116,8 +116,8 @@ def render_cmd(
 ) -> None:
     """3D view from south to north and plan view by SL class; with --path the altitude profile by ALT class."""
     from urbannav.city.build import city_from_arg
-    from urbannav.city.paths import path_from_spec
     from urbannav.city.render import render
+    from urbannav.report.paths import path_from_spec
 
     if out.suffix.lower() != ".png":
         raise InputError("output must be a .png file", field="-o", value=str(out))

@@ -12,7 +12,7 @@ import sys
 
 import typer
 
-from urbannav import compile_cache
+from urbannav.cache import xla
 from urbannav.errors import InputError
 
 
@@ -80,13 +80,16 @@ def _register(app: typer.Typer) -> None:
     from urbannav.cli import sweep_cmd
 
     sweep_cmd.register(app)
+    from urbannav.cli import report_cmd
+
+    report_cmd.register(app)
 
 
 def main(argv: list[str] | None = None) -> None:
     """Console-script entry point; maps :class:`InputError` to exit status 2, a usage error
     (unknown command or option, missing or malformed argument) to click's usage message and
     exit status 2."""
-    with compile_cache.for_command():
+    with xla.for_command():
         _main(argv)
 
 

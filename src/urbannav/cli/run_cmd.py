@@ -1,5 +1,5 @@
 """``urbannav run``: one scenario's Monte Carlo study into a results folder, executed by the
-sweeps engine as a one-point study (:func:`urbannav.sim.api.run_study`): the task log, resume
+sweeps engine as a one-point study (:func:`urbannav.sweeps.point.run_study`): the task log, resume
 and progress display of ``urbannav sweep``; ``--workers`` / ``--scheduler`` as there."""
 
 from __future__ import annotations
@@ -9,7 +9,12 @@ from pathlib import Path
 import typer
 from rich.console import Console
 
+from urbannav.cli.progress import task_progress
 from urbannav.config import load_scenario
+from urbannav.errors import InputError
+from urbannav.sim.model import check_scenario
+from urbannav.sim.world import resolve
+from urbannav.sweeps.point import build_point_model, check_resume, run_study
 
 
 def register(app: typer.Typer) -> None:
@@ -34,8 +39,6 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Run a scenario's Monte Carlo study (a one-point study on the sweeps engine: tasks of
         montecarlo.chunk_runs runs); write result.zarr + manifest.json into OUT."""
-        from urbannav.sim.api import run_study
-
         sets = list(set_ or [])
         if runs is not None:
             sets.append(f"montecarlo.runs={runs}")
@@ -44,31 +47,23 @@ def register(app: typer.Typer) -> None:
         if seed is not None:
             sets.append(f"montecarlo.seed={seed}")
         s = load_scenario(scenario, sets)
-        from urbannav.errors import InputError as _InputError
-        from urbannav.sim.model import check_scenario
-
         try:  # every input error (a route through a building, ...) before the bar
+            s = resolve(s)
             check_scenario(s)
-        except _InputError as err:  # name the scenario file unless the error has its own
+        except InputError as err:  # name the scenario file unless the error has its own
             err.file = err.file or str(scenario)
             raise
-        from urbannav.sim.api import check_resume
-
         if workers is not None and scheduler is not None:
-            raise _InputError(
+            raise InputError(
                 "give --workers or --scheduler, not both", field="--workers", value=workers
             )
         if workers is not None and workers < 1:
-            raise _InputError("must be at least 1", field="--workers", value=workers)
+            raise InputError("must be at least 1", field="--workers", value=workers)
         # every refusal (an existing folder, a resume of another run) and what only building
         # the model finds, before the bar: one line, nothing written
         check_resume(s, out, resume=resume, overwrite=overwrite)
-        from urbannav.sim.api import build_point_model
-
         model = build_point_model(s)
         console = Console(stderr=True)
-        from urbannav.cli.progress import task_progress
-
         with task_progress(console, s.name or scenario.stem) as progress:
             ds = run_study(
                 s,

@@ -9,6 +9,9 @@ import typer
 from rich.console import Console
 
 from urbannav.config import json_schema, load_scenario
+from urbannav.errors import InputError
+from urbannav.sim.model import check_scenario
+from urbannav.sim.world import resolve
 
 SetOption = typer.Option(
     None, "--set", help="override any field, e.g. --set montecarlo.runs=20 (TOML value)"
@@ -26,12 +29,10 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """Check scenario files against the schema; exit 2 at the first bad one."""
         console = Console(soft_wrap=True)
-        from urbannav.errors import InputError
-        from urbannav.sim.model import check_scenario
-
         for f in files:
             s = load_scenario(f, set_ or [])
             try:
+                s = resolve(s, str(f.parent))
                 check_scenario(s, base_dir=str(f.parent))
             except InputError as err:
                 err.file = err.file or str(f)

@@ -27,7 +27,9 @@ def register(app: typer.Typer) -> None:
     @app.command("sweep")
     def sweep_cmd(
         study: Path = typer.Argument(..., help="study TOML file (base scenario + axes)"),
-        out: Path = typer.Option(..., "-o", "--out", help="study folder (must not exist)"),
+        out: Path | None = typer.Option(
+            None, "-o", "--out", help="study folder (must not exist; not needed with --check)"
+        ),
         workers: int | None = typer.Option(
             None, "--workers", help="run on a local Dask cluster of N worker processes"
         ),
@@ -50,6 +52,8 @@ def register(app: typer.Typer) -> None:
         """Run a trade study: every point x chunk of runs as a task; one Zarr store in OUT."""
         from urbannav.sweeps import load_study, sweep
 
+        if out is None and not check:
+            raise InputError("an output folder is required unless --check is given", field="-o")
         if workers is not None and scheduler is not None:
             raise InputError(
                 "give --workers or --scheduler, not both", field="--workers", value=workers

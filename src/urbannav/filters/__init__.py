@@ -1,24 +1,24 @@
-"""State estimation: EKF (Eqs. 8-11), ENKF (Eqs. 12-18, B1-B2) and UKF, each behind one
-interface (:mod:`urbannav.filters.interface`) and a registry (:mod:`urbannav.filters.registry`),
-with stochastic cloning for delayed measurements (Sec. III.E), and the per-step fusion layer the
-engine calls (:mod:`urbannav.filters.fusion`)."""
+"""State estimation: EKF (Eqs. 8-11), ENKF (Eqs. 12-18, B1-B2) and UKF, each a subclass of one
+base class (:class:`urbannav.filters.interface.Estimator`) with a registry
+(:mod:`urbannav.filters.registry`), with stochastic cloning for delayed measurements
+(Sec. III.E). The per-step fusion the engine calls is :mod:`urbannav.sim.fusion`."""
 
-from urbannav.filters import ekf, enkf, fusion, interface, linalg, registry
-from urbannav.filters.fusion import Filter, FilterInfo, FusedSensor, make_filter
-from urbannav.filters.interface import Estimator, MeasModel, UpdateInfo
+from urbannav.filters import ekf, enkf, gaussian, interface, linalg, registry, ukf
+from urbannav.filters.gaussian import GaussianEstimator, GaussianState
+from urbannav.filters.interface import Estimator, UpdateInfo
+from urbannav.measurement import MeasModel
 
 __all__ = [
     "Estimator",
-    "Filter",
-    "FilterInfo",
-    "FusedSensor",
+    "GaussianEstimator",
+    "GaussianState",
     "MeasModel",
     "UpdateInfo",
     "ekf",
     "enkf",
-    "fusion",
+    "gaussian",
     "interface",
     "linalg",
-    "make_filter",
     "registry",
+    "ukf",
 ]

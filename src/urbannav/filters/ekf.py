@@ -38,56 +38,33 @@ innovation and NIS are NaN. No Python branching on traced values.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 from pydantic import BaseModel, ConfigDict
 
 from urbannav.filters import linalg
-from urbannav.filters.interface import Estimator, MeasModel, UpdateInfo
+from urbannav.filters.gaussian import (  # the EKF's state and its state-only operations
+    GaussianEstimator,
+    GaussianState,
+    block_size,
+)
+from urbannav.filters.interface import UpdateInfo
+from urbannav.measurement import MeasModel
 
-
-class EKFState(NamedTuple):
-    """``x (n,)``, ``P (n, n)`` with ``n = nx (1 + n_slots)``; ``occupied (n_slots,)`` bool marks
-    slots that hold a live clone (its shape also fixes ``n_slots`` statically)."""
-
-    x: jnp.ndarray
-    P: jnp.ndarray
-    occupied: jnp.ndarray
-
-
-def n_slots(state) -> int:
-    """Number of clone slots (static, from the shape of ``occupied``)."""
-    return state.occupied.shape[0]
-
-
-def block_size(state: EKFState) -> int:
-    """Size ``nx`` of one block (static)."""
-    return state.x.shape[0] // (1 + n_slots(state))
-
-
-def init(x0, P0, n_slots: int = 0) -> EKFState:
-    """Filter state with mean ``x0 (nx,)``, covariance ``P0 (nx, nx)`` and ``n_slots`` empty slots.
-
-    Empty slots hold zeros with zero covariance (they carry no information until a clone).
-    """
-    x0 = jnp.asarray(x0)
-    P0 = jnp.asarray(P0, dtype=x0.dtype)
-    nx = x0.shape[0]
-    n = nx * (1 + n_slots)
-    x = jnp.zeros((n,), x0.dtype).at[:nx].set(x0)
-    P = jnp.zeros((n, n), x0.dtype).at[:nx, :nx].set(P0)
-    return EKFState(x, P, jnp.zeros((n_slots,), bool))
+#: the EKF's state is the shared Gaussian one
+EKFState = GaussianState
 
 
 def predict(state: EKFState, u, step_fn: Callable, Q) -> EKFState:
     """Propagate the current block through ``step_fn(x (nx,), u) -> x_next (nx,)`` (Eqs. 8-9).
 
-    ``F = jacfwd(step_fn)`` at the current mean; clones held; ``Q (nx, nx)`` added to the current
-    block only. Returns the predicted state (covariance symmetrised). The engine's aircraft step
-    (``sim.model.process_steps``) carries its exact Jacobian as a ``custom_jvp``
-    (``vehicle.linearise``), so this ``jacfwd`` does not push 12 tangents through the model.
+    ``F = jacfwd(step_fn)`` at the current mean; clones held; ``Q (nx, nx)`` or its diagonal
+    ``(nx,)`` added to the current block only (:func:`linalg.process_noise_cov`: a diagonal
+    adds to the variances only). Returns the predicted state (covariance symmetrised). The
+    engine's aircraft step (``sim.model.process_steps``) carries its exact Jacobian as a
+    ``custom_jvp`` (``vehicle.linearise``), so this ``jacfwd`` does not push 12 tangents through
+    the model.
     """
     x, P = state.x, state.P
     nx = block_size(state)
@@ -101,7 +78,7 @@ def predict(state: EKFState, u, step_fn: Callable, Q) -> EKFState:
     F = F.astype(P.dtype)
     P = P.at[:nx, :].set(F @ P[:nx, :])
     P = P.at[:, :nx].set(P[:, :nx] @ F.T)
-    P = P.at[:nx, :nx].add(jnp.asarray(Q, P.dtype))
+    P = P.at[:nx, :nx].add(linalg.process_noise_cov(Q, nx, P.dtype))
     x = x.at[:nx].set(x_next.astype(x.dtype))
     return state._replace(x=x, P=linalg.symmetrise(P))
 
@@ -276,97 +253,35 @@ def update_model(
     return batch_update(state, z, zhat, H, sigma, valid, s0)
 
 
-def mean_cov(state: EKFState) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """Mean ``(nx,)`` and covariance ``(nx, nx)`` of the current block."""
-    nx = block_size(state)
-    return state.x[:nx], state.P[:nx, :nx]
-
-
-def clone(state: EKFState, slot, do=True) -> EKFState:
-    """Copy the current block into clone slot ``slot`` when ``do`` (stochastic cloning).
-
-    ``x_s ← x_c``; ``P[s, :] ← P[c, :]``, ``P[:, s] ← P[:, c]``, ``P[s, s] ← P[c, c]`` so that the
-    cross-covariance of clone and current state is ``P_cc``. ``slot``: int (static or traced),
-    ``do``: bool (static or traced), applied as a mask.
-    """
-    nx = block_size(state)
-    s0 = jnp.asarray(linalg.block_start(nx, slot), jnp.int32)
-    zero = jnp.int32(0)
-    x_new = jax.lax.dynamic_update_slice(state.x, state.x[:nx], (s0,))
-    # rows of the slot <- rows of the current block; then columns likewise (which also sets
-    # the slot's own block to P_cc).
-    P_new = jax.lax.dynamic_update_slice(state.P, state.P[:nx, :], (s0, zero))
-    P_new = jax.lax.dynamic_update_slice(P_new, P_new[:, :nx], (zero, s0))
-    do = jnp.asarray(do, bool)
-    occ = state.occupied.at[slot].set(True)
-    return EKFState(
-        jnp.where(do, x_new, state.x),
-        jnp.where(do, P_new, state.P),
-        jnp.where(do, occ, state.occupied),
-    )
-
-
-def release(state: EKFState, slot, do=True) -> EKFState:
-    """Marginalise clone slot ``slot`` when ``do``: zero its mean, rows and columns of ``P``.
-
-    For a Gaussian, marginalising a block is dropping it; zeroing keeps shapes static and leaves
-    the joint distribution of the other blocks unchanged (the slot then carries no information).
-    """
-    nx = block_size(state)
-    n = state.x.shape[0]
-    s0 = linalg.block_start(nx, slot)
-    keep = jnp.ones((n,), state.x.dtype)
-    keep = jax.lax.dynamic_update_slice(
-        keep, jnp.zeros((nx,), state.x.dtype), (jnp.asarray(s0, jnp.int32),)
-    )
-    do = jnp.asarray(do, bool)
-    keep = jnp.where(do, keep, jnp.ones_like(keep))
-    occ = jnp.where(do, state.occupied.at[slot].set(False), state.occupied)
-    return EKFState(state.x * keep, state.P * keep[:, None] * keep[None, :], occ)
-
-
 class Options(BaseModel):
     """``[filter]`` keys of the EKF: none beyond the common ones."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+class EKF(GaussianEstimator):
+    """The EKF (Eqs. 8-11) through the estimator interface."""
+
+    kind = "ekf"
+
+    def __init__(self, *, draw_initial: bool = True, sequential: bool = True):
+        super().__init__(draw_initial=draw_initial)
+        self.sequential = bool(sequential)
+
+    def predict(self, state, u, step_fn, Q, key=None):
+        return predict(state, u, step_fn, Q)
+
+    def update(self, state, model, z, sigma, valid=True, slot=None, key=None, aux=None):
+        return update_model(state, model, z, sigma, valid, slot, aux, sequential=self.sequential)
+
+
 def build(
     options: Options | None = None, *, draw_initial: bool = True, sequential: bool = True
-) -> Estimator:
+) -> EKF:
     """The EKF as an :class:`~urbannav.filters.interface.Estimator`.
 
     ``draw_initial``: draw the initial estimate from ``N(x0, P0)`` as the paper does
     (Sec. III.E.1); False starts at ``x0`` (for tests against a closed-form Kalman filter).
     ``sequential``: scalar sequential updates for diagonal ``R`` (default; False: the batch
     form, equal in exact arithmetic, see the module docstring)."""
-
-    def init_(key, x0, P0, n_slots_=0):
-        x0 = jnp.asarray(x0)
-        P0 = jnp.asarray(P0, x0.dtype)
-        if draw_initial:
-            x0 = x0 + linalg.cov_sqrt(P0) @ jax.random.normal(key, x0.shape, x0.dtype)
-        return init(x0, P0, n_slots_)
-
-    def predict_(state, u, step_fn, Q, key=None):
-        return predict(state, u, step_fn, Q)
-
-    def update_(state, model, z, sigma, valid=True, slot=None, key=None, aux=None):
-        out, inf = update_model(state, model, z, sigma, valid, slot, aux, sequential=sequential)
-        return out, inf
-
-    def mean_std(state):
-        xm, P = mean_cov(state)
-        return xm, jnp.sqrt(jnp.clip(jnp.diag(P), 0))
-
-    return Estimator(
-        kind="ekf",
-        init=init_,
-        predict=predict_,
-        update=update_,
-        clone=lambda st, slot: clone(st, slot),
-        release=lambda st, slot: release(st, slot),
-        occupied=lambda st: st.occupied,
-        mean_cov=mean_cov,
-        mean_std=mean_std,
-    )
+    return EKF(draw_initial=draw_initial, sequential=sequential)

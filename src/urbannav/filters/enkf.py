@@ -28,7 +28,6 @@ Every analysis is masked by ``valid`` (unchanged ensemble, NaN innovation/NIS wh
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from typing import Literal, NamedTuple
 
@@ -40,85 +39,11 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from urbannav.errors import InputError
 from urbannav.filters import linalg
-from urbannav.filters.interface import Estimator, MeasModel, UpdateInfo
+from urbannav.filters.interface import Estimator, UpdateInfo
+from urbannav.filters.threefry import standard_normal
+from urbannav.measurement import MeasModel
 
 VARIANTS = ("paper", "exact-r", "sqrt")
-
-
-def _threefry_key_data(key):
-    """``(2,)`` uint32 words of a threefry key (typed or raw), or None for another PRNG."""
-    if jnp.issubdtype(key.dtype, jax.dtypes.prng_key):
-        if str(jax.random.key_impl(key)) != "threefry2x32":
-            return None
-        return jax.random.key_data(key)
-    if key.dtype == jnp.uint32 and key.shape == (2,):
-        if jax.config.jax_default_prng_impl != "threefry2x32":
-            return None
-        return key
-    return None
-
-
-_THREEFRY_ROTATIONS = ((13, 15, 26, 6), (17, 29, 16, 24))
-
-
-def _rotl(v, r: int):
-    return (v << np.uint32(r)) | (v >> np.uint32(32 - r))
-
-
-def threefry_words(kd, n: int) -> jnp.ndarray:
-    """``threefry_2x32(kd, 0, 1, ..., n - 1)``: ``n`` uint32 words, bit for bit.
-
-    Threefry-2x32 with 20 rounds (Salmon et al. 2011) written with plain integer ops, so that XLA
-    fuses it (and the float transform after it) into its consumers; JAX's own lowering on CPU is
-    a rolled while loop (five iterations, state copies) per call. Block ``j`` encrypts the
-    counter pair ``(j, j + h)``, ``h = ceil(n / 2)``; its two words are output words ``j`` and
-    ``j + h`` (for odd ``n`` the last pair is ``(h - 1, 0)``), as in
-    ``jax.extend.random.threefry_2x32``.
-    """
-    h = -(-n // 2)
-    k0, k1 = kd[0], kd[1]
-    ks = (k0, k1, k0 ^ k1 ^ np.uint32(0x1BD11BDA))
-    x0 = lax.iota(jnp.uint32, h)
-    x1 = x0 + np.uint32(h)
-    if n % 2:  # JAX pads an odd count with a zero counter
-        x1 = jnp.where(x1 == np.uint32(n), np.uint32(0), x1)
-    x0 = x0 + ks[0]
-    x1 = x1 + ks[1]
-    for i in range(5):
-        for r in _THREEFRY_ROTATIONS[i % 2]:
-            x0 = x0 + x1
-            x1 = x0 ^ _rotl(x1, r)
-        x0 = x0 + ks[(i + 1) % 3]
-        x1 = x1 + ks[(i + 2) % 3] + np.uint32(i + 1)
-    return jnp.concatenate([x0, x1])[:n]
-
-
-def standard_normal(key, shape: tuple[int, ...], dtype) -> jnp.ndarray:
-    """``N(0, 1)`` draws of ``shape`` and float ``dtype``; the ENKF's only source of noise.
-
-    Same transform as ``jax.random.normal`` (``sqrt(2) erfinv(u)``, ``u`` uniform on
-    ``(-1, 1)`` from the top 23 / 52 bits of a 32 / 64-bit word), but the words come straight
-    from ``threefry_2x32(key, 0, 1, ..., n - 1)`` with both halves of every block used: 3x
-    cheaper on CPU than the partitionable ``jax.random.bits`` (which spends a whole block per
-    word). Keys of another PRNG implementation, and other float widths, fall back to
-    ``jax.random.normal``. A different stream than ``jax.random.normal(key, ...)``.
-    """
-    dtype = jnp.dtype(dtype)
-    kd = _threefry_key_data(key)
-    if kd is None or dtype not in (jnp.float32, jnp.float64):
-        return jax.random.normal(key, shape, dtype)
-    n = math.prod(shape)
-    if dtype == jnp.float64:
-        w = threefry_words(kd, 2 * n)
-        bits = (w[:n].astype(jnp.uint64) << 32) | w[n:].astype(jnp.uint64)
-        bits = (bits >> 12) | jnp.uint64(0x3FF0000000000000)
-    else:
-        bits = threefry_words(kd, n)
-        bits = (bits >> 9) | jnp.uint32(0x3F800000)
-    u01 = lax.bitcast_convert_type(bits, dtype) - 1.0  # [0, 1)
-    lo = np.nextafter(np.asarray(-1.0, dtype), np.asarray(0.0, dtype))
-    u = jnp.maximum(lo, u01 * (1.0 - lo) + lo)  # (-1, 1)
-    return (math.sqrt(2.0) * lax.erf_inv(u)).reshape(shape)
 
 
 class EnKFState(NamedTuple):
@@ -159,15 +84,20 @@ def init(key, x0, P0, M: int, n_slots: int = 0) -> EnKFState:
     """
     x0 = jnp.asarray(x0)
     nx = x0.shape[0]
-    L = linalg.cov_sqrt(jnp.asarray(P0, x0.dtype))
+    L = linalg.cov_sqrt(linalg.prior_cov(P0, nx, x0.dtype))
     Xc = x0[:, None] + L @ standard_normal(key, (nx, M), x0.dtype)
     X = jnp.zeros((nx * (1 + n_slots), M), x0.dtype).at[:nx].set(Xc)
     return EnKFState(X, jnp.zeros((n_slots,), bool))
 
 
 def process_noise(key, Q, nx: int, M: int, dtype) -> jnp.ndarray:
-    """``W (nx, M)`` with columns ``~ N(0, Q)``; ``Q (nx, nx)`` or its diagonal ``(nx,)``."""
+    """``W (nx, M)`` with columns ``~ N(0, Q)``; ``Q (nx, nx)`` or its diagonal ``(nx,)``
+    (another shape raises ValueError)."""
     Q = jnp.asarray(Q, dtype)
+    if Q.shape not in ((nx,), (nx, nx)):
+        raise ValueError(
+            f"process noise must be Q ({nx}, {nx}) or its diagonal ({nx},), got {Q.shape}"
+        )
     N = standard_normal(key, (nx, M), dtype)
     if Q.ndim == 1:
         return jnp.sqrt(Q)[:, None] * N
@@ -504,6 +434,72 @@ def _gain_mask(localize: tuple[int, ...], model: MeasModel, nx: int, n_rows: int
     return mk
 
 
+class EnKF(Estimator):
+    """The ENKF (Eqs. 12-18, B1-B2) through the estimator interface: ``M`` members, analysis
+    ``variant``, multiplicative ``inflation``, the state indices ``localize`` localised."""
+
+    kind = "enkf"
+    ensemble_step = True
+
+    def __init__(self, M: int, variant: str, inflation: float, localize: tuple[int, ...]):
+        self.members = int(M)
+        self.variant = variant
+        self.inflation = float(inflation)
+        self.localize = tuple(int(i) for i in localize)
+
+    def init(self, key, x0, P0, n_slots: int = 0) -> EnKFState:
+        return init(key, x0, P0, self.members, n_slots)
+
+    def predict(self, state, u, step_fn, Q, key=None) -> EnKFState:
+        return forecast(state, u, step_fn, _diagonal_if_diagonal(jnp.asarray(Q)), key)
+
+    def update(self, state, model, z, sigma, valid=True, slot=None, key=None, aux=None):
+        mask = _gain_mask(self.localize, model, block_size(state), state.X.shape[0])
+        out, inf = analysis(
+            state,
+            z,
+            model.idx,
+            None,
+            valid,
+            key,
+            slot=slot,
+            variant=self.variant,
+            sigma=sigma,
+            inflation=self.inflation,
+            gain_mask=mask,
+            h=model.h,
+            aux=aux,
+        )
+        return out, UpdateInfo(inf.innovation, inf.nis, inf.K)
+
+    def gain_check(self, state_before, model, sigma, slot, info, aux=None):
+        """Appendix B: ``(||K_closed − K_ens||_F, ||K_closed||_F)`` for the update just made."""
+        if model.linear:
+            Kc = closed_form_gain(state_before, model.idx, sigma=sigma, slot=slot)
+        else:
+            nx = block_size(state_before)
+            xm = jnp.mean(state_before.X, axis=1)
+            xb = lax.dynamic_slice(
+                xm, (jnp.asarray(linalg.block_start(nx, slot), jnp.int32),), (nx,)
+            )
+            Kc = closed_form_gain(
+                state_before, H=model.jacobian(xb, aux)[1], sigma=sigma, slot=slot
+            )
+        return jnp.sqrt(jnp.sum((Kc - info.K) ** 2)), jnp.sqrt(jnp.sum(Kc**2))
+
+    def clone(self, state, slot) -> EnKFState:
+        return clone(state, slot)
+
+    def release(self, state, slot) -> EnKFState:
+        return release(state, slot)
+
+    def mean_cov(self, state):
+        return mean_cov(state)
+
+    def mean_std(self, state):
+        return mean_std(state)
+
+
 def build(
     options: Options | None = None,
     *,
@@ -511,7 +507,7 @@ def build(
     variant: str | None = None,
     inflation: float | None = None,
     localize: tuple[int, ...] | None = None,
-) -> Estimator:
+) -> EnKF:
     """The ENKF as an :class:`~urbannav.filters.interface.Estimator`.
 
     Keyword arguments override ``options`` (``variant`` is ``enkf_variant``); ``localize`` is
@@ -534,57 +530,4 @@ def build(
             "localisation needs a stochastic ENKF variant", field="enkf_variant", value=var
         )
 
-    def init_(key, x0, P0, n_slots_=0):
-        return init(key, x0, P0, M, n_slots_)
-
-    def predict_(state, u, step_fn, Q, key):
-        return forecast(state, u, step_fn, _diagonal_if_diagonal(jnp.asarray(Q)), key)
-
-    def update_(state, model, z, sigma, valid=True, slot=None, key=None, aux=None):
-        mask = _gain_mask(localize, model, block_size(state), state.X.shape[0])
-        out, inf = analysis(
-            state,
-            z,
-            model.idx,
-            None,
-            valid,
-            key,
-            slot=slot,
-            variant=var,
-            sigma=sigma,
-            inflation=infl,
-            gain_mask=mask,
-            h=model.h,
-            aux=aux,
-        )
-        return out, UpdateInfo(inf.innovation, inf.nis, inf.K)
-
-    def gain_check(state_before, model, sigma, slot, info, aux=None):
-        """Appendix B: ``(||K_closed − K_ens||_F, ||K_closed||_F)`` for the update just made."""
-        if model.linear:
-            Kc = closed_form_gain(state_before, model.idx, sigma=sigma, slot=slot)
-        else:
-            nx = block_size(state_before)
-            xm = jnp.mean(state_before.X, axis=1)
-            xb = lax.dynamic_slice(
-                xm, (jnp.asarray(linalg.block_start(nx, slot), jnp.int32),), (nx,)
-            )
-            Kc = closed_form_gain(
-                state_before, H=model.jacobian(xb, aux)[1], sigma=sigma, slot=slot
-            )
-        return jnp.sqrt(jnp.sum((Kc - info.K) ** 2)), jnp.sqrt(jnp.sum(Kc**2))
-
-    return Estimator(
-        kind="enkf",
-        init=init_,
-        predict=predict_,
-        update=update_,
-        clone=lambda st, slot: clone(st, slot),
-        release=lambda st, slot: release(st, slot),
-        occupied=lambda st: st.occupied,
-        mean_cov=mean_cov,
-        mean_std=mean_std,
-        gain_check=gain_check,
-        ensemble_step=True,
-        members=M,
-    )
+    return EnKF(M, var, infl, localize)

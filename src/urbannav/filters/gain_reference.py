@@ -84,33 +84,37 @@ def normalised_gain_error(K_ref, K, P_ref, sigma_z) -> jnp.ndarray:
     return e / n
 
 
-def with_ekf_reference(ens: Estimator, ekf: Estimator, ekf_step_fn=None) -> Estimator:
-    """``ens`` (the ENKF) with an EKF beside it: state :class:`PairState`; the mean, covariance
-    and every update are the ENKF's (the EKF only follows), and ``gain_check`` returns the
-    vectors ``(errors (4,), norms (4,))`` of :data:`FORMS`. ``ekf_step_fn(x, u)``: the EKF's
-    one-state process step (default the one ``predict`` is given)."""
+class EnsembleWithEKF(Estimator):
+    """An ensemble estimator ``ens`` with an EKF ``ekf`` beside it (state :class:`PairState`):
+    the mean, covariance and every update are the ensemble's (the EKF only follows), and
+    ``gain_check`` returns the vectors ``(errors (4,), norms (4,))`` of :data:`FORMS`.
+    ``ekf_step_fn(x, u)``: the EKF's one-state process step (default the one ``predict`` is
+    given)."""
 
-    def init(key, x0, P0, n_slots=0):
+    def __init__(self, ens: Estimator, ekf: Estimator, ekf_step_fn=None):
+        self.ens, self.ekf, self.ekf_step_fn = ens, ekf, ekf_step_fn
+        self.kind = ens.kind
+        self.ensemble_step = ens.ensemble_step
+        self.members = ens.members
+
+    def init(self, key, x0, P0, n_slots=0):
         return PairState(
-            ens.init(key, x0, P0, n_slots),
-            ekf.init(jax.random.fold_in(key, EKF_INIT_DOMAIN), x0, P0, n_slots),
+            self.ens.init(key, x0, P0, n_slots),
+            self.ekf.init(jax.random.fold_in(key, EKF_INIT_DOMAIN), x0, P0, n_slots),
         )
 
-    def predict(state, u, step_fn, Q, key=None):
+    def predict(self, state, u, step_fn, Q, key=None):
         return PairState(
-            ens.predict(state.ens, u, step_fn, Q, key),
-            ekf.predict(state.ekf, u, ekf_step_fn or step_fn, Q, None),
+            self.ens.predict(state.ens, u, step_fn, Q, key),
+            self.ekf.predict(state.ekf, u, self.ekf_step_fn or step_fn, Q, None),
         )
 
-    def update(state, model, z, sigma, valid=True, slot=None, key=None, aux=None):
-        if aux is None:
-            e, info = ens.update(state.ens, model, z, sigma, valid, slot, key)
-        else:
-            e, info = ens.update(state.ens, model, z, sigma, valid, slot, key, aux)
-        k, _ = ekf.update(state.ekf, model, z, sigma, valid, slot, None, aux)
+    def update(self, state, model, z, sigma, valid=True, slot=None, key=None, aux=None):
+        e, info = self.ens.update(state.ens, model, z, sigma, valid, slot, key, aux)
+        k, _ = self.ekf.update(state.ekf, model, z, sigma, valid, slot, None, aux)
         return PairState(e, k), info
 
-    def gain_check(state_before, model, sigma, slot, info, aux=None):
+    def gain_check(self, state_before, model, sigma, slot, info, aux=None):
         e = state_before.ens
         H = None
         idx = model.idx
@@ -137,14 +141,22 @@ def with_ekf_reference(ens: Estimator, ekf: Estimator, ekf_step_fn=None) -> Esti
         forms = (raw, nrm, vs, vsn)
         return jnp.stack([f[0] for f in forms]), jnp.stack([f[1] for f in forms])
 
-    return ens._replace(
-        init=init,
-        predict=predict,
-        update=update,
-        clone=lambda st, slot: PairState(ens.clone(st.ens, slot), ekf.clone(st.ekf, slot)),
-        release=lambda st, slot: PairState(ens.release(st.ens, slot), ekf.release(st.ekf, slot)),
-        occupied=lambda st: ens.occupied(st.ens),
-        mean_cov=lambda st: ens.mean_cov(st.ens),
-        mean_std=lambda st: ens.mean_std(st.ens),
-        gain_check=gain_check,
-    )
+    def clone(self, state, slot):
+        return PairState(self.ens.clone(state.ens, slot), self.ekf.clone(state.ekf, slot))
+
+    def release(self, state, slot):
+        return PairState(self.ens.release(state.ens, slot), self.ekf.release(state.ekf, slot))
+
+    def occupied(self, state):
+        return self.ens.occupied(state.ens)
+
+    def mean_cov(self, state):
+        return self.ens.mean_cov(state.ens)
+
+    def mean_std(self, state):
+        return self.ens.mean_std(state.ens)
+
+
+def with_ekf_reference(ens: Estimator, ekf: Estimator, ekf_step_fn=None) -> Estimator:
+    """``ens`` (the ENKF) with an EKF beside it (:class:`EnsembleWithEKF`)."""
+    return EnsembleWithEKF(ens, ekf, ekf_step_fn)

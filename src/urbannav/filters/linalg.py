@@ -1,4 +1,4 @@
-"""Small linear-algebra helpers shared by the EKF and the ENKF (pure JAX, dtype-generic).
+"""Small linear-algebra helpers shared by the EKF, the UKF and the ENKF (pure JAX, dtype-generic).
 
 All functions take and return arrays; none branch on traced values.
 """
@@ -26,6 +26,31 @@ def noise_cov(noise: jnp.ndarray) -> jnp.ndarray:
     if noise.ndim == 2:
         return noise
     raise ValueError(f"measurement noise must be sigma (m,) or R (m, m), got shape {noise.shape}")
+
+
+def process_noise_cov(Q, nx: int, dtype) -> jnp.ndarray:
+    """Process-noise covariance ``(nx, nx)`` from ``Q (nx, nx)`` or its diagonal ``q (nx,)``.
+
+    The two forms the estimator interface allows (:mod:`urbannav.filters.interface`):
+    ``diag(q)`` for a 1-D ``q`` (so that ``P + Q`` adds ``q_i`` to the variances only), the
+    matrix itself (cast to ``dtype``, no other arithmetic) for a 2-D one. The form is decided by
+    ``ndim`` (static); another shape raises ValueError.
+    """
+    Q = jnp.asarray(Q, dtype)
+    if Q.shape == (nx,):
+        return jnp.diag(Q)
+    if Q.shape == (nx, nx):
+        return Q
+    raise ValueError(f"process noise must be Q ({nx}, {nx}) or its diagonal ({nx},), got {Q.shape}")
+
+
+def prior_cov(P0, nx: int, dtype) -> jnp.ndarray:
+    """``P0`` as an ``(nx, nx)`` array of ``dtype``; another shape (e.g. a diagonal ``(nx,)``,
+    which ``P.at[:nx, :nx].set`` would broadcast into every row) raises ValueError."""
+    P0 = jnp.asarray(P0, dtype)
+    if P0.shape != (nx, nx):
+        raise ValueError(f"the prior covariance P0 must be ({nx}, {nx}), got {P0.shape}")
+    return P0
 
 
 def chol_solve_right(A: jnp.ndarray, S: jnp.ndarray) -> jnp.ndarray:

@@ -89,30 +89,17 @@ from jax import lax
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, ValidationInfo, field_validator
 
 from urbannav.errors import InputError
-from urbannav.filters import ekf, linalg
-from urbannav.filters.interface import Estimator, MeasModel, UpdateInfo
+from urbannav.filters import linalg
+from urbannav.filters.gaussian import GaussianEstimator, GaussianState, block_size
+from urbannav.filters.interface import UpdateInfo
+from urbannav.measurement import MeasModel
 
 #: state dimension the Options are checked against (the aircraft, Eq. 1)
 AIRCRAFT_NX = 12
 
 
-class UKFState(NamedTuple):
-    """``x (n,)``, ``P (n, n)`` with ``n = nx (1 + n_slots)``; ``occupied (n_slots,)`` bool marks
-    slots that hold a live clone (its shape also fixes ``n_slots`` statically)."""
-
-    x: jnp.ndarray
-    P: jnp.ndarray
-    occupied: jnp.ndarray
-
-
-def n_slots(state) -> int:
-    """Number of clone slots (static)."""
-    return state.occupied.shape[0]
-
-
-def block_size(state) -> int:
-    """Size ``nx`` of one block (static)."""
-    return state.x.shape[0] // (1 + n_slots(state))
+#: the UKF's state is the shared Gaussian one (:mod:`urbannav.filters.gaussian`)
+UKFState = GaussianState
 
 
 # ----------------------------------------------------------------------------- parameters
@@ -212,11 +199,6 @@ def unscented_transform(fn: Callable, xb, Pb, alpha=1e-3, beta=2.0, kappa=0.0):
 
 
 # ----------------------------------------------------------------------------- the filter
-def init(x0, P0, n_slots: int = 0) -> UKFState:
-    """Filter state with mean ``x0 (nx,)``, covariance ``P0 (nx, nx)`` and ``n_slots`` empty slots."""
-    return UKFState(*ekf.init(x0, P0, n_slots))
-
-
 def _tri(L, B):
     """``L⁻¹ B`` for lower-triangular ``L (k, k)`` and ``B (k, r)``."""
     return lax.linalg.triangular_solve(L, B, left_side=True, lower=True)
@@ -224,16 +206,16 @@ def _tri(L, B):
 
 def predict(state: UKFState, u, step_fn: Callable, Q, p: UTParams) -> UKFState:
     """UT prediction of the current block through ``step_fn(x (nx,), u) -> (nx,)`` (see module
-    doc); ``Q (nx, nx)`` or its diagonal ``(nx,)`` added to the current block; clones held, their
-    cross-covariance with the current block mapped by the regression matrix ``A``."""
+    doc); ``Q (nx, nx)`` or its diagonal ``(nx,)`` added to the current block
+    (:func:`linalg.process_noise_cov`); clones held, their cross-covariance with the current
+    block mapped by the regression matrix ``A``."""
     x, P = state.x, state.P
     dtype = x.dtype
     nx, n = block_size(state), x.shape[0]
     X, L = sigma_points(x[:nx], P[:nx, :nx], p)
     Y = jax.vmap(step_fn, in_axes=(0, None))(X, u).astype(dtype)
     ybar, Pyy, Dl = moments(Y, p)
-    Q = jnp.asarray(Q, dtype)
-    Q = jnp.diag(Q) if Q.ndim == 1 else Q
+    Q = linalg.process_noise_cov(Q, nx, dtype)
     P = P.at[:nx, :nx].set(Pyy + linalg.symmetrise(Q))
     if n > nx:
         C = Dl @ _tri(L, state.P[:nx, nx:]) / (2.0 * p.gamma)  # A P_cs (nx, n - nx)
@@ -290,29 +272,6 @@ def update(
     return _kalman(state, z - zhat, Pxz, S, valid)
 
 
-def mean_cov(state: UKFState) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """Mean ``(nx,)`` and covariance ``(nx, nx)`` of the current block."""
-    nx = block_size(state)
-    return state.x[:nx], state.P[:nx, :nx]
-
-
-def mean_std(state: UKFState) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """Mean and standard deviation ``(nx,)`` of the current block."""
-    xm, P = mean_cov(state)
-    return xm, jnp.sqrt(jnp.clip(jnp.diag(P), 0))
-
-
-def clone(state: UKFState, slot, do=True) -> UKFState:
-    """Copy the current block into clone slot ``slot`` (mean, rows and columns of ``P``), as
-    :func:`urbannav.filters.ekf.clone`."""
-    return UKFState(*ekf.clone(state, slot, do))
-
-
-def release(state: UKFState, slot, do=True) -> UKFState:
-    """Marginalise clone slot ``slot`` (zero its mean, rows and columns), as :func:`ekf.release`."""
-    return UKFState(*ekf.release(state, slot, do))
-
-
 # ----------------------------------------------------------------------------- the interface
 class Options(BaseModel):
     """``[filter]`` keys of the UKF (scaled unscented transform, Wan & van der Merwe 2000)."""
@@ -351,6 +310,26 @@ class Options(BaseModel):
         return kappa
 
 
+class UKF(GaussianEstimator):
+    """The UKF (scaled unscented transform) through the estimator interface."""
+
+    kind = "ukf"
+    ensemble_step = True  # the sigma points go through the process model at once
+
+    def __init__(self, alpha: float, beta: float, kappa: float, *, draw_initial: bool = True):
+        super().__init__(draw_initial=draw_initial)
+        self.alpha, self.beta, self.kappa = float(alpha), float(beta), float(kappa)
+
+    def params(self, state) -> UTParams:
+        return ut_params(block_size(state), self.alpha, self.beta, self.kappa)
+
+    def predict(self, state, u, step_fn, Q, key=None):
+        return predict(state, u, step_fn, Q, self.params(state))
+
+    def update(self, state, model, z, sigma, valid=True, slot=None, key=None, aux=None):
+        return update(state, model, z, sigma, valid, slot, aux, p=self.params(state))
+
+
 def build(
     options: Options | None = None,
     *,
@@ -358,7 +337,7 @@ def build(
     beta: float | None = None,
     kappa: float | None = None,
     draw_initial: bool = True,
-) -> Estimator:
+) -> UKF:
     """The UKF as an :class:`~urbannav.filters.interface.Estimator`.
 
     ``alpha``, ``beta``, ``kappa`` override ``ukf_alpha``, ``ukf_beta``, ``ukf_kappa``
@@ -376,31 +355,4 @@ def build(
             raise InputError(e.get("msg", "invalid"), field=loc, value=e.get("input")) from None
     a, b, k = o.ukf_alpha, o.ukf_beta, o.ukf_kappa
 
-    def params(state) -> UTParams:
-        return ut_params(block_size(state), a, b, k)
-
-    def init_(key, x0, P0, n_slots_=0):
-        x0 = jnp.asarray(x0)
-        P0 = jnp.asarray(P0, x0.dtype)
-        if draw_initial:
-            x0 = x0 + linalg.cov_sqrt(P0) @ jax.random.normal(key, x0.shape, x0.dtype)
-        return init(x0, P0, n_slots_)
-
-    def predict_(state, u, step_fn, Q, key=None):
-        return predict(state, u, step_fn, Q, params(state))
-
-    def update_(state, model, z, sigma, valid=True, slot=None, key=None, aux=None):
-        return update(state, model, z, sigma, valid, slot, aux, p=params(state))
-
-    return Estimator(
-        kind="ukf",
-        init=init_,
-        predict=predict_,
-        update=update_,
-        clone=lambda st, slot: clone(st, slot),
-        release=lambda st, slot: release(st, slot),
-        occupied=lambda st: st.occupied,
-        mean_cov=mean_cov,
-        mean_std=mean_std,
-        ensemble_step=True,
-    )
+    return UKF(a, b, k, draw_initial=draw_initial)

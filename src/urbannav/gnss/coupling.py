@@ -1,4 +1,4 @@
-"""Measurement models for the filters (``urbannav.filters.interface.MeasModel``, nonlinear
+"""Measurement models for the filters (``urbannav.measurement.MeasModel``, nonlinear
 ``h(x, aux)``): the receiver fix (loose coupling) and between-satellite single-differenced
 pseudoranges (tight coupling), both whitened so that the filter's diagonal ``sigma`` is 1.
 

@@ -369,6 +369,71 @@ def _visibility_batch(scene, pos, sat, healthy, mask_deg, nlos, max_reflectors, 
     return Visibility(*[x.reshape(lead + x.shape[1:]) for x in out])
 
 
+#: the gnss receiver's static caps (:func:`receiver_visibility`; the sensor and the maps)
+MAX_REFLECTORS = 8
+MAX_NLOS_SATS = 12
+#: the receiver's channels by default (the gnss sensor's ``max_sats`` default)
+MAX_SATS = 12
+
+
+def receiver_visibility(scene: Scene, pos, sat, healthy, *, mask_deg, nlos,
+                        max_sats: int | None = MAX_SATS):  # fmt: skip
+    """What the gnss receiver at ``pos (3,)`` receives of the satellites ``sat (ns, 3)``: the
+    ONE definition the ``gnss`` sensor type and the maps of ``urbannav city gnss`` share.
+
+    :func:`visibility` with the almanac's health ``healthy (ns,)`` bool (an unhealthy
+    satellite is never received, whatever its geometry), the elevation mask ``mask_deg`` and
+    the NLOS option ``nlos`` (``"exclude"``/``"reflect"`` or the engine's traced bool), the
+    caps :data:`MAX_REFLECTORS` and :data:`MAX_NLOS_SATS`; then the receiver's ``max_sats``
+    channels: of the received satellites the ``max_sats`` highest are used, the others count
+    as not received (``None``: every satellite). Returns ``(vis, sel)``: the
+    :class:`Visibility` of all ``ns`` satellites with ``received``, ``nlos`` and ``excess_m``
+    restricted to the used channels, and ``sel (min(max_sats, ns),)`` the channel indices
+    (received first, by elevation; a static shape for the sensor's measurement rows)."""
+    if healthy is None:
+        raise ValueError("receiver_visibility needs the almanac's health (ns,) bool")
+    vis = visibility(scene, pos, sat, mask_deg=mask_deg, nlos=nlos,
+                     max_reflectors=MAX_REFLECTORS, healthy=healthy,
+                     max_nlos_sats=MAX_NLOS_SATS)  # fmt: skip
+    ns = vis.el_rad.shape[-1]
+    ms = ns if max_sats is None else min(int(max_sats), ns)
+    score = jnp.where(vis.received, vis.el_rad, vis.el_rad - 10.0)
+    _, sel = jax.lax.top_k(score, ms)
+    chan = jnp.zeros(ns, bool).at[sel].set(True)
+    vis = vis._replace(received=vis.received & chan, nlos=vis.nlos & chan,
+                       excess_m=jnp.where(chan, vis.excess_m, 0.0))  # fmt: skip
+    return vis, sel
+
+
+def receiver_visibility_batch(scene: Scene, pos, sat, healthy, *, mask_deg: float = 10.0,
+                              nlos: str = "exclude", max_sats: int | None = MAX_SATS,
+                              batch_size: int | None = None) -> Visibility:  # fmt: skip
+    """:func:`receiver_visibility` over positions ``pos (..., 3)`` with the satellites
+    ``sat (ns, 3)`` and their health ``healthy (ns,)`` shared (the maps), jitted as ONE
+    program (``lax.map`` in chunks of ``batch_size`` points)."""
+    check_options(nlos, mask_deg, MAX_REFLECTORS)
+    if healthy is None:
+        raise ValueError("receiver_visibility_batch needs the almanac's health (ns,) bool")
+    pos = jnp.asarray(pos)
+    return _receiver_visibility_batch(scene, pos, jnp.asarray(sat, pos.dtype),
+                                      jnp.asarray(healthy, bool), float(mask_deg), nlos,
+                                      None if max_sats is None else int(max_sats),
+                                      None if batch_size is None else int(batch_size))  # fmt: skip
+
+
+@partial(jax.jit, static_argnums=(4, 5, 6, 7))
+def _receiver_visibility_batch(scene, pos, sat, healthy, mask_deg, nlos, max_sats, batch_size):
+    lead = pos.shape[:-1]
+    P = pos.reshape(-1, 3)
+
+    def one(p):
+        return receiver_visibility(scene, p, sat, healthy, mask_deg=mask_deg, nlos=nlos,
+                                   max_sats=max_sats)[0]  # fmt: skip
+
+    out = jax.vmap(one)(P) if batch_size is None else jax.lax.map(one, P, batch_size=batch_size)
+    return Visibility(*[x.reshape(lead + x.shape[1:]) for x in out])
+
+
 def sky_mask_deg(scene: Scene, pos, az_deg, el_deg):
     """Blocking elevation per azimuth at ``pos (3,)``: for each ``az_deg (na,)`` the highest
     ``el_deg (ne,)`` whose ray is blocked (``-inf`` where none), for sky plots."""

@@ -118,7 +118,7 @@ def measure_depletion(
     import jax.numpy as jnp
 
     from urbannav.filters import registry
-    from urbannav.filters.interface import MeasModel
+    from urbannav.measurement import MeasModel
 
     dtype = jnp.float64 if dtype is None else dtype
     est = registry.build(kind, {"particles": int(particles), "enkf_variant": "paper"})

@@ -631,8 +631,8 @@ FIGURE_NAMES = {
 
 def _env_figures(out: Path) -> list[str]:
     from urbannav.city.generate import preset
-    from urbannav.city.paths import path_from_spec
     from urbannav.city.render import render
+    from urbannav.report.paths import path_from_spec
 
     figs = [
         ("fig6_realistic_city.png", "realistic", None, "Realistic city (Fig. 6)"),

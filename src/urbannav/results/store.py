@@ -8,6 +8,7 @@ replaced unless ``overwrite=True``. Dataset attributes carry the fully resolved 
 
 from __future__ import annotations
 
+import importlib.metadata
 import json
 import os
 import shutil
@@ -16,6 +17,7 @@ import uuid
 from pathlib import Path
 from typing import Any
 
+import jax
 import xarray as xr
 
 from urbannav.errors import InputError
@@ -53,13 +55,9 @@ def _git_revision() -> str:
 
 def provenance() -> dict[str, str]:
     """Package version, git revision, JAX version, backend and device kind."""
-    import jax
-
-    from urbannav import __version__
-
     dev = jax.devices()[0]
     return {
-        "urbannav_version": __version__,
+        "urbannav_version": importlib.metadata.version("urbannav"),
         "git_revision": _git_revision(),
         "jax_version": jax.__version__,
         "jax_backend": jax.default_backend(),

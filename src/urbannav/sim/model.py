@@ -17,11 +17,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from urbannav.city.build import city_from_spec
 from urbannav.city.generate import PRESETS
+from urbannav.city.pad import pad_to
+from urbannav.city.routing import check_route, plan_for_scenario
 from urbannav.config import Scenario
 from urbannav.errors import InputError
-from urbannav.filters.fusion import Filter, FusedSensor, make_filter
 from urbannav.gnss.site import site_for
 from urbannav.sensors.models import never_available
 from urbannav.sensors.schedule import Capacity, pad_capacity, without_delay
@@ -30,6 +30,8 @@ from urbannav.sensors.schedule import capacity as sched_capacity
 from urbannav.sensors.suite import SensorConfig, needs_city, resolve_suite
 from urbannav.sensors.suite import build_suite as _build
 from urbannav.sim import streams
+from urbannav.sim.fusion import Filter, FusedSensor, make_filter
+from urbannav.sim.world import build_city, resolve
 from urbannav.states import N_STATES
 from urbannav.vehicle import guidance, integrate, linearise
 from urbannav.vehicle.dynamics import derivatives
@@ -97,31 +99,6 @@ def filter_mode(delay_compensation: bool | str) -> str:
     return "clone" if delay_compensation else "acquisition"
 
 
-def city_spec(scenario: Scenario) -> dict[str, Any]:
-    """The ``[city]`` section in the flat form of :func:`urbannav.city.build.city_from_spec`."""
-    c = scenario.city
-    if c.preset is not None:
-        return {"preset": c.preset}
-    if c.generator is not None:
-        spec: dict[str, Any] = {"generator": c.generator, **c.params}
-        if c.generator != "open":
-            spec.setdefault("seed", c.seed)
-        return spec
-    return {
-        "loader": c.loader,
-        "path": c.path,
-        "storey_height_m": c.storey_height_m,
-        "default_height_m": c.default_height_m,
-        **c.params,
-    }
-
-
-def build_city(scenario: Scenario, base_dir: str | None = None):
-    """The scenario's city (Sec. III.B) as the city subpackage's pytree."""
-
-    return city_from_spec(city_spec(scenario), base_dir=base_dir)
-
-
 def build_suite(scenario: Scenario):
     """Sensor instances of the scenario (Tables 1, 4-6), disabled ones dropped."""
 
@@ -132,15 +109,15 @@ def build_suite(scenario: Scenario):
     return _build(configs, scenario.montecarlo.dt_s)
 
 
-def build_guidance(scenario: Scenario, params):
+def build_guidance(scenario: Scenario, params, city: Any = None):
     """Guidance plan (commanded state, feed-forward input, gains per step). ``profile =
-    "route"``: :func:`urbannav.city.routing.plan_for_scenario` (route in the city, checks)."""
+    "route"``: :func:`urbannav.city.routing.plan_for_scenario` (route in ``city``, the
+    scenario's unpadded city, built if not given; checks)."""
 
     g = scenario.guidance
     if g.profile == "route":
-        from urbannav.city.routing import plan_for_scenario
-
-        return plan_for_scenario(scenario, params)
+        city = build_city(scenario) if city is None else city
+        return plan_for_scenario(scenario, params, city=city)
     return guidance.plan(
         g.profile,
         params=params,
@@ -169,11 +146,18 @@ def check_scenario(scenario: Scenario, base_dir: str | None = None) -> None:
     """Checks beyond the schema that need the subpackages (cheap; no trim, no compile):
     the sensor suite builds (noise keys, whole steps), the aircraft parameter set and overrides
     exist, the city preset/generator/loader is valid (generated cities are built; a loader's file
-    must exist). Raises :class:`InputError` naming the field."""
+    must exist; a route is planned and checked in the city). A route without
+    ``montecarlo.duration_s`` is checked with the default one (:func:`urbannav.sim.world.resolve`,
+    which the caller applies to the scenario it goes on with). Raises :class:`InputError`
+    naming the field."""
 
+    city = None
+    if scenario.duration_unset:
+        city = build_city(scenario, base_dir)
+        scenario = resolve(scenario, base_dir, city=city)
     suite = build_suite(scenario)
     if needs_city(suite):  # e.g. range beacons on the city's antennas: bind them now
-        city = build_city(scenario, base_dir)
+        city = build_city(scenario, base_dir) if city is None else city
         resolve_suite(suite, city, site_for(scenario, city))
     aircraft(scenario.vehicle.params, **scenario.vehicle.overrides)
     c = scenario.city
@@ -198,9 +182,7 @@ def check_scenario(scenario: Scenario, base_dir: str | None = None) -> None:
             value=rec,
         )
     if scenario.guidance.profile == "route":  # the route in the city (corridor, clearance)
-        from urbannav.city.routing import check_route
-
-        check_route(scenario)
+        check_route(scenario, build_city(scenario, base_dir) if city is None else city)
 
 
 def process_steps(params, dt: float) -> tuple[Callable, Callable]:
@@ -229,6 +211,7 @@ def build_model(
     plan: Any = None,
     city: Any = None,
     capacity: Any = None,
+    pad: Any = None,
 ) -> Model:
     """Everything the closed loop needs, from a validated scenario.
 
@@ -237,7 +220,9 @@ def build_model(
     and ``[city]`` (studies that differ only in the filter share them). ``capacity``: per
     sensor name, a :class:`~urbannav.sensors.schedule.Capacity` to pad to (a study's largest,
     :func:`study_capacity`), so that points differing only in rates, phases or delays share
-    one compiled program; default each schedule's own."""
+    one compiled program; default each schedule's own. ``pad``: array shapes to pad the city
+    to (:func:`urbannav.city.pad.pad_to`, masked: results unchanged) after the route, if any, is
+    planned on it, so that points of one structure share a compiled loop."""
 
     mc = scenario.montecarlo
     if dtype is None:
@@ -252,7 +237,9 @@ def build_model(
         )
     params = aircraft(scenario.vehicle.params, **scenario.vehicle.overrides)
     city = build_city(scenario) if city is None else city
-    plan = build_guidance(scenario, params) if plan is None else plan
+    plan = build_guidance(scenario, params, city) if plan is None else plan
+    if pad:
+        city = pad_to(city, pad)
     suite = resolve_suite(build_suite(scenario), city, site_for(scenario, city))
     mode = filter_mode(scenario.filter.delay_compensation)
     schedules = []

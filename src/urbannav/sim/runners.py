@@ -4,23 +4,23 @@ A closed loop is compiled for its static structure (sensor suite and the storage
 need, filter kind,
 mode, members, clock, record grid, dtype, aircraft) and its array shapes. Studies that agree on
 all of these reuse one compiled program: :class:`RunnerCache` keys runners by the structure, and
-:func:`pad_cities` gives several cities common array shapes (masked padding) so that, e.g., the
-paper's tests 3, 5 and 6 share one program per filter column.
+:mod:`urbannav.city.pad` gives several cities common array shapes (masked padding) so that, e.g.,
+the paper's tests 3, 5 and 6 share one program per filter column.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
+from urbannav.cache.programs import ProgramStore, StoredRunner, UnstableKey, stable_digest
 from urbannav.sensors import models as smodels
 from urbannav.sensors import types
 from urbannav.sim.closed_loop import make_chunk_runner
 from urbannav.sim.model import Model
-from urbannav.sim.program_store import ProgramStore, StoredRunner, UnstableKey, stable_digest
 
 
 def _instance_structure(inst) -> Any:
@@ -66,7 +66,7 @@ def structure_key(model: Model) -> tuple:
 class RunnerCache:
     """Compiled runners by :func:`structure_key` (an explicit object, not module state).
 
-    ``store``: a :class:`~urbannav.sim.program_store.ProgramStore` to take compiled programs
+    ``store``: a :class:`~urbannav.cache.programs.ProgramStore` to take compiled programs
     from and put them in (another process then neither traces nor compiles them); by default
     the one ``$URBANNAV_PROGRAM_DIR`` names (the command line enables it), else none. ``False``:
     none, whatever the environment."""
@@ -95,52 +95,3 @@ class RunnerCache:
 
     def __len__(self) -> int:
         return len(self._runners)
-
-
-def _fill(name: str, dtype: np.dtype) -> Any:
-    if np.dtype(dtype) == np.dtype(bool):
-        return False
-    if name in ("bldg_block", "wall_bldg"):
-        return -1
-    if name == "block_reach_m":
-        return 1.0
-    return 0
-
-
-def pad_cities(cities: Sequence[Any]) -> list[Any]:
-    """The cities with every array padded (masked entries) to the common largest shape."""
-    if not cities:
-        return []
-    fields = cities[0]._fields
-    out = [c._asdict() for c in cities]
-    for name in fields:
-        arrs = [np.asarray(c[name]) for c in out]
-        if any(a.ndim != arrs[0].ndim for a in arrs):
-            continue
-        target = tuple(max(a.shape[i] for a in arrs) for i in range(arrs[0].ndim))
-        for c, a in zip(out, arrs, strict=True):
-            if a.shape != target:
-                pad = [(0, t - s) for s, t in zip(a.shape, target, strict=True)]
-                c[name] = np.pad(a, pad, constant_values=_fill(name, a.dtype))
-    return [type(cities[0])(**c) for c in out]
-
-
-def city_shapes(city: Any) -> dict[str, tuple[int, ...]]:
-    """``field -> array shape`` of a city (what :func:`pad_to` takes)."""
-    return {name: tuple(np.shape(getattr(city, name))) for name in city._fields}
-
-
-def pad_to(city: Any, shapes: dict[str, Sequence[int]]) -> Any:
-    """``city`` with each array named in ``shapes`` padded (masked entries, as
-    :func:`pad_cities`) to that shape; the shapes are at least the city's own."""
-    d = city._asdict()
-    for name, target in shapes.items():
-        a = np.asarray(d[name])
-        target = tuple(int(t) for t in target)
-        if a.ndim != len(target) or a.shape == target:
-            continue
-        if any(t < n for n, t in zip(a.shape, target, strict=True)):
-            raise ValueError(f"city.{name}: cannot pad {a.shape} to the smaller {target}")
-        pad = [(0, t - n) for n, t in zip(a.shape, target, strict=True)]
-        d[name] = np.pad(a, pad, constant_values=_fill(name, a.dtype))
-    return type(city)(**d)

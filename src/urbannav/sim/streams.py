@@ -17,7 +17,7 @@ Every random number of run ``i`` descends from its run key alone::
                        measurement, in suite order (analysis_key_index)
 
 The generator is JAX's Threefry-2x32 (20 rounds, Salmon et al. 2011) throughout; the ENKF's
-member draws take its words directly (``filters.enkf.standard_normal``: both halves of every
+member draws take its words directly (``filters.threefry.standard_normal``: both halves of every
 block, ``sqrt(2) erfinv(u)``). Because each stream is a pure function of ``(seed, i, domain,
 name, k)``, run ``i`` is bit-identical on any chunking or executor, and a sensor's
 measurement noise depends on its own name only. The ENKF's analysis keys go by rank among the

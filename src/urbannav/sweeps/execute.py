@@ -23,10 +23,15 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import jax
 import xarray as xr
 
+from urbannav.config import dump_scenario, dumps_toml
 from urbannav.errors import InputError
+from urbannav.precision import exact_x64, needs_x64
+from urbannav.sim.model import study_capacity
 from urbannav.sweeps import store
+from urbannav.sweeps.share import city_padding
 from urbannav.sweeps.study import Study, load_study, study_from_dict
 from urbannav.sweeps.tasks import TaskCache, compute_task, dask_task, make_payload, task_key
 
@@ -37,14 +42,10 @@ LOOPBACK = "127.0.0.1"
 def _as_study(study: Study | str | Path | dict[str, Any], runs: int | None) -> tuple[Study, str]:
     if isinstance(study, Study):
         if study.full:  # a point study (urbannav run): its scenario, resolved
-            from urbannav.config import dump_scenario
-
             return study, dump_scenario(study.points[0].scenario)
         text = Path(study.file).read_text() if study.file and Path(study.file).is_file() else ""
         return study, text
     if isinstance(study, dict):
-        from urbannav.config import dumps_toml
-
         return study_from_dict(study, runs=runs), dumps_toml(study)
     p = Path(study)
     s = load_study(p, runs=runs)
@@ -123,14 +124,10 @@ def sweep(
     shared by several studies). ``pad``: point number -> city array shapes to pad to (points of
     one structure then share a compiled loop; masked, the results do not change).
     """
-    import jax
-
     if workers is not None and workers < 1:  # before the folder is created
         raise InputError("must be at least 1", field="--workers", value=workers)
     st, text = _as_study(study, runs)
     if pad is None and st.spec.share_suites:  # one suite: the cities padded to one shape too
-        from urbannav.sweeps.share import city_padding
-
         pad = city_padding(st)
     if st.full and cache is None:  # its finalize needs the point's model: built once, here
         cache = TaskCache()
@@ -150,14 +147,9 @@ def sweep(
     x64_here = bool(jax.config.jax_enable_x64)
     tomls = {}
     x64 = {}
-    from urbannav.config import dump_scenario
-    from urbannav.precision import needs_x64
-
     for pi, p in enumerate(st.points):
         tomls[pi] = dump_scenario(p.scenario)
         x64[pi] = x64_here or needs_x64(p.scenario)
-    from urbannav.sim.model import study_capacity
-
     # one compiled program for the points that differ only in rates, phases and delays
     cap = study_capacity([p.scenario for p in st.points])
     caps = {pi: cap for pi in tomls}
@@ -221,8 +213,6 @@ def sweep(
     complete = not failed
     extra: dict[str, Any] = {}
     if complete and st.full:  # a point study (urbannav run): the Dataset urbannav run returns
-        from urbannav.precision import exact_x64
-
         payload = make_payload(
             tomls[0], st.points[0].base_dir, 0, 0, x64[0], caps[0], (pad or {}).get(0), full=True
         )

@@ -30,7 +30,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from urbannav.city.pad import city_shapes
 from urbannav.config import Scenario, scenario_from_dict, scenario_to_dict
+from urbannav.sim.model import build_city, build_suite
 
 
 def share_suites(scenarios: Sequence[Scenario]) -> list[Scenario]:
@@ -68,9 +70,6 @@ def city_padding(study) -> dict[int, dict[str, list[int]]]:
     to common shapes (masked padding: results unchanged), so that they share one compiled
     closed loop (the reproduction's tests 3, 5, 6 and the reference; with ``share_suites``
     every point of the study)."""
-    from urbannav.sim.model import build_city, build_suite
-    from urbannav.sim.runners import city_shapes
-
     groups: dict[str, list[int]] = {}
     for pi, p in enumerate(study.points):
         suite = build_suite(p.scenario)

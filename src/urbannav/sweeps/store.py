@@ -28,8 +28,14 @@ import numpy as np
 import xarray as xr
 
 from urbannav.errors import InputError
+from urbannav.precision import scenario_dtype
 from urbannav.results import metrics
-from urbannav.sim.montecarlo import digest
+from urbannav.results.store import _json_attrs, provenance
+from urbannav.sensors import models as sensor_models
+from urbannav.sim import closed_loop
+from urbannav.sim.dataset import to_dataset
+from urbannav.sim.model import build_suite
+from urbannav.sim.montecarlo import MICRO_BATCH, chunk_bounds, digest
 from urbannav.states import STATE_NAMES
 from urbannav.sweeps.study import Study
 from urbannav.sweeps.tasks import RUN_FIELDS
@@ -80,8 +86,6 @@ def _dtype(study: Study, name: str) -> np.dtype:
         return np.dtype(np.int32)
     if name == "available":
         return np.dtype(bool)
-    from urbannav.precision import scenario_dtype
-
     return np.dtype(scenario_dtype(study.points[0].scenario))
 
 
@@ -108,21 +112,16 @@ def point_fields(study: Study) -> tuple[str, ...]:
 
 def sensor_names(study: Study) -> list[str]:
     """The point study's sensors (the ``sensor`` dimension), in the scenario's order."""
-    from urbannav.sim.model import build_suite
-
     return [inst.name for inst in build_suite(study.points[0].scenario)]
 
 
 def diag_fields(study: Study) -> tuple[str, ...]:
     """``<sensor>_<name>`` of the sensors' per-step diagnostics (e.g. GNSS satellites, HDOP)
     over every point, in order of appearance (a point without one keeps its fill, NaN)."""
-    from urbannav.sensors.models import diagnostic_names
-    from urbannav.sim.model import build_suite
-
     out: list[str] = []
     for p in study.points:
         for inst in build_suite(p.scenario):
-            for n in diagnostic_names(inst):
+            for n in sensor_models.diagnostic_names(inst):
                 if f"{inst.name}_{n}" not in out:
                     out.append(f"{inst.name}_{n}")
     return tuple(out)
@@ -130,16 +129,12 @@ def diag_fields(study: Study) -> tuple[str, ...]:
 
 def fingerprint(study: Study) -> str:
     """Hash of everything that determines the arrays (points' scenarios, axes, micro-batch)."""
-    from urbannav.sim.montecarlo import MICRO_BATCH
-
     text = study.fingerprint_text() + f"\n#micro={MICRO_BATCH}"
     return hashlib.sha256(text.encode()).hexdigest()
 
 
 def tasks_of(study: Study) -> list[tuple[int, int, int]]:
     """``(point number, start, stop)`` of every task, points in order, runs in chunks."""
-    from urbannav.sim.montecarlo import chunk_bounds
-
     return [
         (pi, a, b)
         for pi in range(len(study.points))
@@ -210,8 +205,6 @@ def create(out: Path, study: Study, study_text: str, fp: str) -> None:
         "axes": json.dumps([a.name for a in study.axes]),
         "seed": int(study.seed),
     }
-    from urbannav.results.store import provenance
-
     ds.attrs.update(provenance())
     out.mkdir(parents=True)
     (out / STUDY_COPY).write_text(study_text)
@@ -395,14 +388,10 @@ def finalize_point(out: Path, study: Study, model: Any) -> xr.Dataset:
     scenario, filter, provenance), plus a sweep's per-point metrics (``rms_horizontal_final``,
     ``sigma_final``, ``nees_time_mean``). ``model``: the point's built model (sensor names,
     recording grid, the filter's options and state dimension)."""
-    from urbannav.results.store import _json_attrs
-    from urbannav.sim.closed_loop import diagnostic_names
-    from urbannav.sim.dataset import to_dataset
-
     with xr.open_zarr(out / ZARR_NAME, consolidated=False, zarr_format=2) as ds:
         stored = set(ds.data_vars)
         rec = {k: ds[k].values for k in (*RUN_FIELDS, *point_fields(study))}
-        names = diagnostic_names(model)
+        names = closed_loop.diagnostic_names(model)
         if names:
             rec["diag"] = np.stack([ds[f"{a}_{b}"].values for a, b in names], axis=-1)
         attrs = dict(ds.attrs)

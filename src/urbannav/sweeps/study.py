@@ -42,6 +42,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from urbannav.config import (
     Scenario,
+    _toml_value,
     apply_sets,
     dump_scenario,
     parse_set,
@@ -49,6 +50,9 @@ from urbannav.config import (
     scenario_from_dict,
 )
 from urbannav.errors import InputError
+from urbannav.sim.model import check_scenario
+from urbannav.sim.world import resolve
+from urbannav.sweeps.share import share_suites
 
 AxisValue = bool | int | float | str
 
@@ -222,8 +226,6 @@ def point_study(scenario: Scenario, base_dir: str | None = None, *, name: str = 
 
 
 def _set_expr(path: str, value: Any) -> str:
-    from urbannav.config import _toml_value
-
     return f"{path}={_toml_value(value)}"
 
 
@@ -243,8 +245,6 @@ def study_from_dict(
     """Validate a parsed study mapping and every point of it. ``runs`` overrides the study's;
     ``sets`` (``path=value``, as ``--set``) are appended to the study's ``set`` (applied to every
     point before its axis values, so an axis still wins on the fields it varies)."""
-    from urbannav.sim.model import check_scenario
-
     try:
         spec = StudySpec.model_validate(data)
     except ValidationError as err:
@@ -318,7 +318,7 @@ def study_from_dict(
         try:
             raw = apply_sets(base_of(base_path), [*spec.set, *sets, *mc])
             _check_paths_exist(base_of(base_path), sets)
-            s = scenario_from_dict(raw)
+            s = resolve(scenario_from_dict(raw), str(base_path.parent))
             check_scenario(s, str(base_path.parent))
         except InputError as err:
             raise InputError(
@@ -330,8 +330,6 @@ def study_from_dict(
         points.append(Point(idx, labels, s, str(base_path.parent)))
     _check_common(points, file)
     if spec.share_suites:
-        from urbannav.sweeps.share import share_suites
-
         shared = share_suites([p.scenario for p in points])
         for p, sc in zip(points, shared, strict=True):
             p.scenario = sc

@@ -15,6 +15,14 @@ from typing import Any
 
 import numpy as np
 
+from urbannav.config import scenario_from_dict
+from urbannav.precision import exact_x64
+from urbannav.sensors.schedule import Capacity
+from urbannav.sim.closed_loop import diagnostic_names
+from urbannav.sim.model import build_city, build_model
+from urbannav.sim.montecarlo import compute_runs
+from urbannav.sim.runners import RunnerCache
+
 #: Record fields a study keeps per run (the sensor-indexed ones differ between points).
 RUN_FIELDS = ("truth", "estimate", "std", "nees", "alt_class", "sl_class")
 #: What a point study (``urbannav run``) keeps besides (``sweeps.store.POINT_FIELDS``).
@@ -39,7 +47,7 @@ def make_payload(
     """What a worker needs for one task. ``capacity``: per sensor, the study's delay-line
     entries and clone slots (:func:`urbannav.sim.model.study_capacity`), so that points that
     differ only in rates, phases and delays run one compiled program. ``pad``: array shapes to
-    pad the point's city to (:func:`urbannav.sim.runners.pad_to`), so that points of one
+    pad the point's city to (:func:`urbannav.city.pad.pad_to`), so that points of one
     structure in different cities share one compiled program (masked: results unchanged).
     ``full``: return the whole record of each run (a point study, ``urbannav run``: also
     ``POINT_FIELDS``, the sensors' availability and NIS and the wind)."""
@@ -62,8 +70,6 @@ class TaskCache:
     """Built models and compiled closed loops of one process, reused across its tasks."""
 
     def __init__(self) -> None:
-        from urbannav.sim.runners import RunnerCache
-
         self.models: dict[str, Any] = {}
         self.runners: dict[bool, RunnerCache] = {}
 
@@ -75,10 +81,6 @@ class TaskCache:
         capacity: dict | None = None,
         pad: dict | None = None,
     ):
-        from urbannav.config import scenario_from_dict
-        from urbannav.sensors.schedule import Capacity
-        from urbannav.sim.model import build_city, build_model
-
         cap = {k: Capacity(*v) for k, v in sorted((capacity or {}).items())}
         key = self._key(toml_text, base_dir, x64, capacity, pad)
         if key not in self.models:
@@ -86,17 +88,11 @@ class TaskCache:
 
             s = scenario_from_dict(tomllib.loads(toml_text))
             city = build_city(s, base_dir)
-            if pad:
-                from urbannav.sim.runners import pad_to
-
-                city = pad_to(city, pad)
-            self.models[key] = build_model(s, city=city, capacity=cap or None)
+            self.models[key] = build_model(s, city=city, capacity=cap or None, pad=pad)
         return self.models[key]
 
     @staticmethod
     def _key(toml_text, base_dir, x64, capacity, pad) -> str:
-        from urbannav.sensors.schedule import Capacity
-
         cap = {k: Capacity(*v) for k, v in sorted((capacity or {}).items())}
         pad_text = "" if not pad else repr(sorted((k, tuple(v)) for k, v in pad.items()))
         key = f"{x64}|{base_dir}|{cap}|{pad_text}|{toml_text}"
@@ -104,7 +100,7 @@ class TaskCache:
 
     def put(self, model, payload: dict) -> None:
         """Use ``model`` (built already for ``payload``'s scenario, e.g. a prebuilt one given
-        to :func:`urbannav.sim.api.run_study`) for the tasks of that scenario."""
+        to :func:`urbannav.sweeps.point.run_study`) for the tasks of that scenario."""
         key = self._key(
             payload["scenario_toml"],
             payload["base_dir"],
@@ -125,17 +121,12 @@ class TaskCache:
         )
 
     def runner(self, model, x64: bool):
-        from urbannav.sim.runners import RunnerCache
-
         return self.runners.setdefault(x64, RunnerCache()).get(model)
 
 
 def compute_task(payload: dict, cache: TaskCache | None = None) -> dict[str, np.ndarray]:
     """Runs ``start..stop-1`` of the payload's scenario: ``RUN_FIELDS`` arrays, leading axis
     ``stop - start``."""
-    from urbannav.precision import exact_x64
-    from urbannav.sim.montecarlo import compute_runs
-
     cache = cache if cache is not None else TaskCache()
     # the payload's 64-bit mode, in this thread only (the process's own setting is left alone)
     with exact_x64(payload["x64"]):
@@ -155,8 +146,6 @@ def compute_task(payload: dict, cache: TaskCache | None = None) -> dict[str, np.
             if k in rec:
                 out[k] = rec[k]
     if "diag" in rec:  # the sensors' per-step diagnostics (GNSS): one array per name
-        from urbannav.sim.closed_loop import diagnostic_names
-
         for c, (sensor, name) in enumerate(diagnostic_names(model)):
             out[f"{sensor}_{name}"] = rec["diag"][:, :, c]
     return out

@@ -27,10 +27,21 @@ ground-track kinematics (the air-relative force equations are the same), so it e
 the position rates only. A time-varying wind (gusts; Stevens & Lewis 2003 Sec. 3.7, Beard &
 McLain 2012 Sec. 4.4) also enters the air-relative force equations: with the ground velocity
 ``v_g = v_r + R^T w`` in body axes, ``d v_r/dt = -omega x v_r + F/m - R^T dw/dt`` (the
-``omega x`` terms of the wind cancel), i.e. ``du, dv, dw -= R^T wind_dot_ned``; angular gusts
-``(p_g, q_g, r_g)`` (MIL-F-8785C) make the aerodynamic rate terms use the air-relative rates
-``p - p_g, q - q_g, r - r_g`` (the Euler kinematics and gyroscopic terms keep the inertial
-rates).
+``omega x`` terms of the wind cancel), i.e. ``du, dv, dw -= R^T wind_dot_ned``.
+
+Angular gusts ``(p_g, q_g, r_g)`` follow MIL-F-8785C (:mod:`urbannav.wind.dryden`):
+``p_g = d w_g / dy``, ``q_g = + d w_g / dx``, ``r_g = - d v_g / dx`` (body x forward, y right,
+z down; a frozen field flown through along +x, so ``d/dx = (1/V) d/dt``). A point ``x_b``
+forward of the CG moves at ``(u, v + r x_b, w - q x_b)`` (``omega x r_b``) and meets the air
+``(v_g + x_b dv_g/dx, w_g + x_b dw_g/dx)``; a point ``y_b`` to the right moves at
+``w + p y_b`` and meets ``w_g + y_b dw_g/dy``. The air-relative velocities there are::
+
+    (w - w_g) - x_b (q + dw_g/dx),   (v - v_g) + x_b (r - dv_g/dx),   (w - w_g) + y_b (p - dw_g/dy)
+
+so the aerodynamic rate terms act on the air-relative rates ``p - p_g``, ``q + q_g``,
+``r + r_g``. (The form ``p - p_g, q - q_g, r - r_g`` is Etkin's, whose ``q_g = -dw_g/dx``,
+``r_g = +dv_g/dx`` are the air's rigid-body rotation; ``p_g = dw_g/dy`` in both.) The Euler
+kinematics and gyroscopic terms keep the inertial rates.
 """
 
 from __future__ import annotations
@@ -240,10 +251,10 @@ def _equations(x, u, P, wind_ned, ops, wind_dot_ned=None, gust_pqr=None):
         vq_c = k_c * P.c_m * V * q
         vp_b = k_b * P.b_m * V * p
         vr_b = k_b * P.b_m * V * r
-    else:  # aerodynamic rate terms on the air-relative rates
-        vq_c = k_c * P.c_m * V * (q - gust_pqr[1])
+    else:  # aerodynamic rate terms on the air-relative rates (MIL-F-8785C signs, docstring)
+        vq_c = k_c * P.c_m * V * (q + gust_pqr[1])
         vp_b = k_b * P.b_m * V * (p - gust_pqr[0])
-        vr_b = k_b * P.b_m * V * (r - gust_pqr[2])
+        vr_b = k_b * P.b_m * V * (r + gust_pqr[2])
 
     cl_static = _cl_static(alpha, sa, ca, P, ops)
     lift = qbar * (cl_static + P.CL_delta_e * de) + P.CL_q * vq_c

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from urbannav.filters.interface import MeasModel
+from urbannav.measurement import MeasModel
 from urbannav.sensors import types as _types
 from urbannav.states import ALPHA, BETA, PHI, PSI, THETA, VT
 from urbannav.vehicle.dynamics import sincos

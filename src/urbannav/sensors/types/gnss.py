@@ -7,7 +7,9 @@ At each acquisition step ``k`` (``t = k dt`` after the scenario's ``[montecarlo]
    almanac (:func:`urbannav.gnss.orbits.sat_local`, inside the jitted step: the orbit terms are
    ``(ns,)`` constants, so a study of any duration needs no per-step table and any chunking
    gives the same positions);
-2. visibility at the TRUE position ``p`` (:func:`urbannav.gnss.visibility.visibility`):
+2. visibility at the TRUE position ``p`` (:func:`urbannav.gnss.visibility.receiver_visibility`,
+   the one the maps of ``urbannav city gnss`` use too): the almanac's health (an unhealthy
+   satellite is never received),
    elevation mask ``mask_deg``, line of sight against every building, sky bridge and mast;
    ``nlos = "reflect"`` adds blocked satellites reached by a single wall bounce, with their
    excess path ``e_i`` as range bias; up to ``max_sats`` received satellites (highest first,
@@ -74,13 +76,18 @@ import numpy as np
 from pydantic import Field
 
 from urbannav.errors import InputError
-from urbannav.filters.interface import MeasModel
 from urbannav.gnss import coupling as _coupling
 from urbannav.gnss.almanac import combine, constellation, read_almanac
 from urbannav.gnss.frames import Origin, gps_week_tow, utc_to_gps_seconds
 from urbannav.gnss.orbits import OrbitSet, orbit_set, sat_local
 from urbannav.gnss.receiver import dop, geometry_matrix, reduced_range, sigma_el_m, wls_fix
-from urbannav.gnss.visibility import Scene, inside_building, scene_from_city, visibility
+from urbannav.gnss.visibility import (
+    Scene,
+    inside_building,
+    receiver_visibility,
+    scene_from_city,
+)
+from urbannav.measurement import MeasModel
 from urbannav.sensors.types import Resolved, nested
 from urbannav.sensors.types.table import class_index
 from urbannav.states import STATE_INDEX
@@ -125,8 +132,6 @@ STATES = ("x_N", "x_E", "h")
 POS = tuple(STATE_INDEX[s] for s in STATES)
 NOISE_KEYS = ("pseudorange_a", "pseudorange_b")
 DIAGNOSTICS = ("sats_received", "sats_nlos", "hdop", "pdop", "fix")
-MAX_REFLECTORS = 8
-MAX_NLOS_SATS = 12
 
 
 def digest(*trees) -> str:
@@ -322,12 +327,9 @@ def _sky(inst, x_true, k, dtype, o: GnssOptions):
     t = jnp.asarray(k, dtype) * jnp.asarray(b.dt_s, dtype)
     sat = sat_local(orb, t, b.origin).astype(dtype)
     pos = jnp.asarray(x_true, dtype)[jnp.asarray(POS)]
-    vis = visibility(scene, pos, sat, mask_deg=o.mask_deg, nlos=o.reflect,
-                     max_reflectors=MAX_REFLECTORS, healthy=orb.healthy,
-                     max_nlos_sats=MAX_NLOS_SATS)  # fmt: skip
-    ms = min(p.max_sats, sat.shape[0])
-    score = jnp.where(vis.received, vis.el_rad, vis.el_rad - 10.0)
-    _, sel = jax.lax.top_k(score, ms)
+    # the receiver's visibility, shared with the maps (mask, health, NLOS, channels)
+    vis, sel = receiver_visibility(scene, pos, sat, orb.healthy, mask_deg=o.mask_deg,
+                                   nlos=o.reflect, max_sats=p.max_sats)  # fmt: skip
     return pos, sat[sel], vis.el_rad[sel], vis.received[sel], vis.nlos[sel], vis.excess_m[sel]
 
 

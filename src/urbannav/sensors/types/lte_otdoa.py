@@ -35,10 +35,10 @@ import numpy as np
 from pydantic import BeforeValidator, Field
 
 from urbannav.errors import InputError
-from urbannav.filters.interface import MeasModel
 from urbannav.gnss import coupling as _coupling
 from urbannav.gnss.towers import tower_links
 from urbannav.gnss.visibility import scene_from_city
+from urbannav.measurement import MeasModel
 from urbannav.sensors.types import Resolved, nested
 from urbannav.sensors.types import table as _table
 from urbannav.sensors.types.gnss import POS, _cast, digest, inside

@@ -25,7 +25,7 @@ import numpy as np
 from pydantic import BeforeValidator, Field
 
 from urbannav.errors import InputError
-from urbannav.filters.interface import MeasModel
+from urbannav.measurement import MeasModel
 from urbannav.sensors.types import Resolved, nested
 from urbannav.sensors.types.table import sigma_valid as table_sigma_valid
 from urbannav.states import STATE_INDEX

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from urbannav.errors import InputError
-from urbannav.filters.interface import MeasModel
+from urbannav.measurement import MeasModel
 from urbannav.sensors import catalogue
 from urbannav.sensors.types import Resolved, nested
 

@@ -23,7 +23,7 @@ import numpy as np
 from pydantic import Field
 
 from urbannav.errors import InputError
-from urbannav.filters.interface import MeasModel
+from urbannav.measurement import MeasModel
 from urbannav.sensors import catalogue
 from urbannav.sensors.types import Resolved, nested
 from urbannav.sensors.types.table import class_index

@@ -34,7 +34,8 @@ from jax import lax
 
 from urbannav.errors import InputError
 from urbannav.filters import registry
-from urbannav.filters.interface import Estimator, MeasModel
+from urbannav.filters.interface import Estimator
+from urbannav.measurement import MeasModel
 from urbannav.sensors import schedule as sched
 
 MODES = ("clone", "acquisition", "naive")

@@ -1,5 +1,5 @@
 """One scenario's Monte Carlo study to a results folder (``urbannav run``, ``urbannav.run``), as
-a one-point study executed by the sweeps engine (:func:`urbannav.sweeps.sweep`).
+a one-point study executed by the sweeps engine (:func:`urbannav.sweeps.execute.sweep`).
 
 ``urbannav run``, ``urbannav sweep`` and ``urbannav reproduce`` share one execution path: tasks
 of ``montecarlo.chunk_runs`` runs (run ``i``'s key ``fold_in(PRNGKey(seed), i)``, fixed
@@ -30,8 +30,13 @@ from urbannav import precision
 from urbannav.config import Scenario, dump_scenario
 from urbannav.errors import InputError
 from urbannav.results.store import check_writable, move_into_place
-from urbannav.sim.model import Model
+from urbannav.sim.model import Model, build_city, build_model, study_capacity
 from urbannav.sim.runners import RunnerCache
+from urbannav.sim.world import resolve
+from urbannav.sweeps import store
+from urbannav.sweeps.execute import sweep
+from urbannav.sweeps.study import point_study
+from urbannav.sweeps.tasks import TaskCache, make_payload
 
 
 class TasksFailed(RuntimeError):
@@ -57,9 +62,6 @@ def check_resume(
     without ``overwrite``; an interrupted run into it without ``resume`` or ``overwrite``; a
     resume of a run made with another scenario, seed, run count, chunking or precision (the
     study fingerprint), or of a partial folder of an earlier version (``.npz`` chunks)."""
-    from urbannav.sweeps import store
-    from urbannav.sweeps.study import point_study
-
     out = check_writable(out_dir, overwrite=overwrite)
     pdir = partial_dir_for(out)
     if not pdir.exists() or (overwrite and not resume):
@@ -94,8 +96,7 @@ def build_point_model(scenario: Scenario, base_dir: str | None = None) -> Model:
     """The model of a run's one point, from the scenario itself (no TOML round trip), in the
     precision its tasks compute in; the in-process tasks use it (Dask workers build theirs from
     the task's scenario text). Raises :class:`InputError` for what only building finds."""
-    from urbannav.sim.model import build_city, build_model, study_capacity
-
+    scenario = resolve(scenario, base_dir)
     x64 = precision.x64_enabled() or precision.needs_x64(scenario)
     with precision.exact_x64(x64):
         model = build_model(
@@ -136,13 +137,9 @@ def run_study(
     with JAX's 64-bit mode on in this thread (:func:`urbannav.precision.x64_scope`); a prebuilt
     ``model`` whose arrays are not of its precision is refused (exit 2). A task that raises
     ends the call with :class:`TasksFailed` after the others are written."""
-    from urbannav.sim.model import study_capacity
-    from urbannav.sweeps import sweep
-    from urbannav.sweeps.study import point_study
-    from urbannav.sweeps.tasks import TaskCache, make_payload
-
     if workers is not None and workers < 1:
         raise InputError("must be at least 1", field="--workers", value=workers)
+    scenario = resolve(scenario, base_dir)  # a route's default duration (no-op if set)
     out = None
     if out_dir is not None:
         out = Path(out_dir)

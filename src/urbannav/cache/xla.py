@@ -11,7 +11,7 @@ and write the same folder.
 
 With ``programs=True`` (the command line) the folder's ``programs/`` subfolder also keeps the
 compiled closed loops themselves, keyed by their structure
-(:mod:`urbannav.sim.program_store`): a later command then skips tracing and lowering them as
+(:mod:`urbannav.cache.programs`): a later command then skips tracing and lowering them as
 well, which JAX's cache cannot (its key is the lowered program).
 """
 
@@ -23,6 +23,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import jax
+
+from urbannav.cache.programs import ENV
 
 #: programs faster to compile than this are not written to the cache (s)
 MIN_COMPILE_TIME_S = 0.5
@@ -42,8 +44,6 @@ def enable(programs: bool = False) -> Path | None:
     be created); returns the folder in use, or None. ``programs``: also keep compiled closed
     loops by structure in ``<folder>/programs`` (sets ``$URBANNAV_PROGRAM_DIR``, read by
     :class:`urbannav.sim.runners.RunnerCache`; inherited by local Dask workers)."""
-    from urbannav.sim.program_store import ENV
-
     if os.environ.get("URBANNAV_NO_COMPILE_CACHE", "").strip() not in ("", "0"):
         os.environ.pop(ENV, None)
         _forget(str(cache_dir()))
@@ -85,8 +85,6 @@ def for_command() -> Iterator[Path | None]:
     """:func:`enable` with ``programs=True`` for one command; ``$URBANNAV_PROGRAM_DIR`` is put
     back as it was afterwards (a command run in-process, as the tests do, leaves the store off
     for the code that runs after it)."""
-    from urbannav.sim.program_store import ENV
-
     before = os.environ.get(ENV)
     try:
         yield enable(programs=True)

@@ -1,4 +1,5 @@
-"""Flight paths for drawing and checking: ``(n, 3)`` arrays of [x_N, x_E, h] (set-up).
+"""Flight paths for drawing: ``(n, 3)`` arrays of [x_N, x_E, h] (set-up; ``urbannav city render
+--path`` and the report's figures).
 
 Specs (the paper's flights, Table 3 and Sec. V.C: start x_N = 5 m, 600 m north along
 x_E = 0):
@@ -19,7 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
+from urbannav.city.routing import osm_path_of, route_in_city
+from urbannav.config import load_scenario
 from urbannav.errors import InputError
+from urbannav.sim.world import build_city
+from urbannav.vehicle.params import aircraft
 
 START_N_M = 5.0
 LENGTH_M = 600.0
@@ -81,10 +86,6 @@ def path_from_spec(spec: str, *, n: int = 601) -> np.ndarray:
 
 def route_path(scenario_file: str, ds_m: float = 1.0) -> np.ndarray:
     """``(k, 3)`` [x_N, x_E, h] of the route planned for a route scenario (see module doc)."""
-    from urbannav.city.routing import _city_of, osm_path_of, route_in_city
-    from urbannav.config import load_scenario
-    from urbannav.vehicle.params import aircraft
-
     if not scenario_file.endswith(".toml"):
         raise InputError("route: takes a scenario .toml", field="--path", value=scenario_file)
     sc = load_scenario(scenario_file, [])
@@ -94,7 +95,7 @@ def route_path(scenario_file: str, ds_m: float = 1.0) -> np.ndarray:
         )
     params = aircraft(sc.vehicle.params, **sc.vehicle.overrides)
     try:
-        cr = route_in_city(sc.guidance, _city_of(sc), params, osm_path=osm_path_of(sc))
+        cr = route_in_city(sc.guidance, build_city(sc), params, osm_path=osm_path_of(sc))
     except InputError as err:
         err.file = err.file or scenario_file
         raise

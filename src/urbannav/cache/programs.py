@@ -1,6 +1,6 @@
 """Compiled closed loops kept on disk, so that a later process neither traces nor compiles them.
 
-JAX's persistent compilation cache (:mod:`urbannav.compile_cache`) skips the XLA compile of a
+JAX's persistent compilation cache (:mod:`urbannav.cache.xla`) skips the XLA compile of a
 program seen before, but its key is the *lowered* program: every process still traces the
 closed loop (``make_run`` under ``vmap`` and ``scan``, thousands of primitives) and lowers it to
 StableHLO before it can look the program up. For the quick reproduction that was about half of
@@ -32,7 +32,7 @@ tried first: on XLA:CPU those written by one process crashed another that loaded
 temporary file and renamed, so concurrent processes never read half an entry. Deleting the
 folder is always safe.
 
-The store is opt-in per process: :func:`urbannav.compile_cache.enable` with ``programs=True``
+The store is opt-in per process: :func:`urbannav.cache.xla.enable` with ``programs=True``
 (the command line) puts its folder in ``$URBANNAV_PROGRAM_DIR``, which
 :meth:`ProgramStore.from_environment` reads (local Dask workers inherit it). The test suite
 does not enable it: a test that monkeypatches an engine function must get a program traced
@@ -56,7 +56,7 @@ from typing import Any
 import jax
 import numpy as np
 
-#: the environment variable naming the store's folder (set by ``compile_cache.enable``)
+#: the environment variable naming the store's folder (set by ``cache.xla.enable``)
 ENV = "URBANNAV_PROGRAM_DIR"
 #: bump when the entry layout changes
 FORMAT = 1
@@ -131,9 +131,7 @@ def stable_digest(obj: Any) -> str:
 def _package_digest() -> str:
     """SHA-256 of the installed ``urbannav`` package's files (paths and bytes), once per process
     (the files do not change under a running process)."""
-    import urbannav
-
-    root = Path(urbannav.__file__).parent
+    root = Path(__file__).resolve().parents[1]  # the urbannav package folder
     h = hashlib.sha256()
     for p in sorted(root.rglob("*")):
         if p.is_file() and "__pycache__" not in p.parts and p.suffix != ".pyc":
