@@ -40,7 +40,7 @@ import jax.numpy as jnp
 from urbannav.bench import _scenario
 from urbannav.filters import enkf as enkf_mod
 from urbannav.sensors import acquisition as smodels
-from urbannav.sensors import delay_line
+from urbannav.sensors import delay_line, stage
 from urbannav.sensors import noise as snoise
 from urbannav.sim.closed_loop import _nees, environment, make_chunk_runner, make_truth_step
 from urbannav.sim.fusion import make_filter
@@ -191,13 +191,8 @@ def profile(kind: str, *, runs: int, particles: int, steps: int, reps: int, base
         out, acc = [], 0.0
         for i, (inst, sch) in enumerate(zip(suite, m.schedules, strict=True)):
             sk = snoise.sensor_key(k_f, inst.name)
-
-            def measure(inst=inst, sk=sk):
-                mm = smodels.measure(inst, x, e, snoise.acquisition_key(sk, k))
-                return mm.z, smodels.filter_sigma(inst, e, dt), mm.valid
-
-            line = delay_line.push(lines[i], sch, k, measure)
-            arr = delay_line.read(line, sch, k)
+            npar, fpar = a.noise[i]
+            line, arr, _ = stage.sense(inst, sch, lines[i], k, sk, x, e, dt, npar, fpar)
             acc = acc + jnp.sum(arr.z)
             out.append(line)
         return x.at[0].add(1e-12 * acc), tuple(out)

@@ -48,6 +48,15 @@ CORPUS = {
     "no_city_source": ("[city]\n[guidance]\nalt_m = 1.0\n", "city"),
     "missing_guidance": ("[city]\npreset = 'open'\n", "guidance"),
     "empty_file": ("", "city"),
+    "zero_gate": (BASE + "[sensors.g]\ntype = 'gps'\ngate_sigma = 0.0\n", "sensors.g.gate_sigma"),
+    "gate_probability_one": (
+        BASE + "[sensors.g]\ntype = 'gps'\ngate_probability = 1.0\n",
+        "sensors.g.gate_probability",
+    ),
+    "two_gates": (
+        BASE + "[sensors.g]\ntype = 'gps'\ngate_sigma = 5.0\ngate_probability = 0.01\n",
+        "sensors.g.gate_probability",
+    ),
 }
 
 

@@ -134,6 +134,7 @@ def test_records_carry_the_latest_acquisitions_diagnostics(tmp_path):
     import jax
 
     from urbannav.config import scenario_from_dict
+    from urbannav.sensors.noise_params import noise_params
     from urbannav.sensors.types import gnss as gnss_type
     from urbannav.sim.setup import build_model
 
@@ -146,6 +147,7 @@ def test_records_carry_the_latest_acquisitions_diagnostics(tmp_path):
     d["output"]["record_every_steps"] = 10
     ds = run_dict(d, tmp_path, "diag")
     inst = next(i for i in build_model(scenario_from_dict(d)).suite if i.name == "gnss")
+    npar = noise_params(inst, np.float64)
     t = ds.time.values
     names = ["sats_received", "sats_nlos", "hdop", "pdop", "fix"]
     rec = np.stack([ds[f"gnss_{n}"].values for n in names], -1)  # (run, time, 5)
@@ -158,7 +160,7 @@ def test_records_carry_the_latest_acquisitions_diagnostics(tmp_path):
         k = round(a / dt)
 
         def at(x, k=k):
-            return jax.numpy.stack(gnss_type.diagnostics(inst, x, None, k, np.float64))
+            return jax.numpy.stack(gnss_type.diagnostics(inst, x, None, k, np.float64, npar))
 
         want = np.asarray(jax.vmap(at)(jax.numpy.asarray(truth[:, j_a])))  # (run, 5)
         for j in np.flatnonzero(last == a):

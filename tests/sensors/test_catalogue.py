@@ -24,6 +24,8 @@ def test_types_and_table1_states():
         "ads_imu",
         "range",  # not in the paper: ranges to beacons (nonlinear h)
         "gnss",  # not in the paper: GNSS from the city's geometry (issue 13)
+        "baro",  # not in the paper: barometer with a drifting bias (issue 32)
+        "magnetometer",  # not in the paper: heading with hard iron and disturbances (issue 32)
     )
     table1 = {
         "gps": ("x_N", "x_E", "h", "V_T"),

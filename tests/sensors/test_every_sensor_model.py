@@ -4,7 +4,7 @@ The cases are read at collection time from the sensor catalogue (every ``[types.
 ``catalogue.toml``, each naming its model of :data:`urbannav.sensors.types.MODELS`) plus the
 variants with an acquisition path of their own (``VARIANTS``), so that a newly registered type
 or model is tested by being registered. The suite is built the way the engine builds it
-(:func:`urbannav.sim.setup.build_suite` of a scenario, :func:`urbannav.sensors.suite.
+(:func:`urbannav.sensors.suite.build_suite` of a scenario's sections, :func:`urbannav.sensors.suite.
 resolve_suite` with the city and the site), the environment is the closed loop's
 (:func:`urbannav.sim.closed_loop.environment`), the keys the run's (``run_keys``,
 ``sensor_key``, ``acquisition_key``) and the acquisition the closed loop's stage 4
@@ -47,9 +47,11 @@ from urbannav.sensors import acquisition as smodels
 from urbannav.sensors import catalogue
 from urbannav.sensors import noise as snoise
 from urbannav.sensors import types as stypes
+from urbannav.sensors.noise_params import noise_params
 from urbannav.sensors.suite import SensorConfig, build_suite, resolve_suite
+from urbannav.sensors.types import baro as baro_type
+from urbannav.sensors.types import magnetometer as magnetometer_type
 from urbannav.sensors.types.base import SensorModel
-from urbannav.sim import setup as sim_model
 from urbannav.sim.closed_loop import environment
 from urbannav.sim.montecarlo import run_keys
 from urbannav.sim.world import build_city
@@ -58,6 +60,9 @@ from urbannav.states import STATE_INDEX
 #: the catalogue as printed (paper units), read independently of urbannav.sensors.catalogue
 TOML = tomllib.loads((resources.files("urbannav.sensors") / "catalogue.toml").read_text())
 UNIT = {"m": 1.0, "m/s": 1.0, "deg": math.pi / 180.0, "deg/s": math.pi / 180.0}
+DEG = math.pi / 180.0
+#: the models with a drifting error (their stated defaults are in their modules)
+DRIFTING = {"baro": baro_type, "magnetometer": magnetometer_type}
 
 N = 2000  # draws per program (one compile per case and dtype)
 SEED = 7
@@ -122,7 +127,7 @@ def _engine_suite(cases):
     if "city" not in _CACHE:
         _CACHE["city"] = build_city(s)
     city = _CACHE["city"]
-    return resolve_suite(sim_model.build_suite(s), city, site_for(s, city))
+    return build_suite(s.sensors, s.montecarlo.dt_s, city=city, site=site_for(s, city))
 
 
 def _full_suite():
@@ -146,12 +151,25 @@ def _program(inst, dtype):
     key = ("program", inst, jnp.dtype(dtype).name)
     if key not in _CACHE:
         diag = bool(smodels.diagnostic_names(inst))
+        stateful = smodels.has_state(inst)
 
-        def one(x, env, kk, k, npar, fpar):
+        def one(x, env, kk, k, npar, fpar, sk=None):
+            if stateful:  # static, as in sensors.stage.sense: the run's state, then one step
+                k_state = snoise.state_key(sk)
+                st = smodels.init_state(inst, k_state, dtype, npar)
+                acq, _ = smodels.acquire_with_state(
+                    inst, x, env, kk, snoise.acquisition_key(k_state, k), 1.0, dtype, st,
+                    npar, fpar,
+                )  # fmt: skip
+                return acq
             if diag:  # static, as in closed_loop.sense
                 acq, _ = smodels.acquire_diagnostics(inst, x, env, kk, k, dtype, npar, fpar)
                 return acq
             return smodels.acquire(inst, x, env, kk, k, dtype, npar, fpar)
+
+        if stateful:  # the sensor's keys too (its state stream)
+            _CACHE[key] = jax.jit(jax.vmap(one, in_axes=(None, None, 0, None, None, None, 0)))
+            return _CACHE[key]
 
         _CACHE[key] = jax.jit(jax.vmap(one, in_axes=(None, None, 0, None, None, None)))
     return _CACHE[key]
@@ -167,9 +185,11 @@ def _draw(inst, x, dtype, runs=None, k=K):
     x = jnp.asarray(x, dtype)
     env = _env(x)
     f = _program(inst, dtype)
-    out = f(x, env, _keys(inst, runs, k), jnp.int32(k), inst.params(dtype),
-            inst.params(dtype, filter=True))  # fmt: skip
-    return out, env
+    args = (x, env, _keys(inst, runs, k), jnp.int32(k), noise_params(inst, dtype),
+            noise_params(inst, dtype, filter=True))  # fmt: skip
+    if smodels.has_state(inst):
+        args = (*args, jax.vmap(lambda r: snoise.sensor_key(r, inst.name))(runs))
+    return f(*args), env
 
 
 def _case(case_id):
@@ -206,7 +226,8 @@ def _printed_sigma(entry, alt, sl):
 
 
 def _by_hand(sensor_type, model, opts, inst, x, env):
-    """``(h (m,), sigma (m,))`` derived here for the Eq. 4 models, ``None`` otherwise."""
+    """``(h (m,), sigma (m,)[, filter sigma (m,)])`` derived here for the Eq. 4 models (the
+    true error's sigma; a drifting model's also its filter sigma), ``None`` otherwise."""
     spec = TOML["types"][sensor_type]
     alt, sl = int(env.alt_class), int(env.sl_class)
     if model == "table" or (model == "otdoa" and opts.get("noise_model", "table") == "table"):
@@ -221,6 +242,19 @@ def _by_hand(sensor_type, model, opts, inst, x, env):
         W = L * d_m / (cam["focal_length_mm"] * 1e-3)  # Eq. 5
         sig = cam["pixel_sigma"] * spec["rate_hz"] * W / cam["resolution_px"]
         return np.array([x[STATE_INDEX["V_T"]]]), np.array([sig])
+    if model in DRIFTING:  # white noise plus the run's offset and stationary bias (its module)
+        mod = DRIFTING[model]
+        h = np.array([x[STATE_INDEX[s]] for s in spec["states"]])
+        white = _printed_sigma(spec["noise"][spec["states"][0]], alt, sl)
+        d = mod.DEFAULTS
+        if model == "baro":
+            extra = d["turn_on_sigma_m"] ** 2 + d["bias_sigma_m"] ** 2
+        else:  # magnetometer: hard iron, bias, and the disturbance at the nearer wall
+            wall = min(float(env.wall_left_m), float(env.wall_right_m))
+            dist = d["disturbance_deg"] * math.exp(-wall / d["disturbance_range_m"])
+            extra = (d["hard_iron_deg"] ** 2 + d["bias_sigma_deg"] ** 2 + dist**2) * DEG**2
+        # the filter's sigma: the white noise only (it does not model the drift)
+        return h, np.array([math.sqrt(white**2 + extra)]), np.array([white])
     if model == "range":  # |p - b_j| with the printed 1-sigma
         b = np.asarray(opts["beacons"], float)
         h = np.linalg.norm(x[[0, 1, 2]][None, :] - b, axis=1)
@@ -274,6 +308,10 @@ def test_every_registered_model_is_a_sensor_model_instance(model):
     assert not getattr(type(m), "__abstractmethods__", frozenset())
     assert set(m.SCHEMA) <= set(m.FIELDS)
     assert stypes.model(model) is m  # one instance per name
+    # the suite binds the city only for the models that declare they need it
+    # (:func:`urbannav.sensors.suite.resolve_suite`): one that binds something says so
+    overrides_resolve = type(m).resolve is not SensorModel.resolve
+    assert overrides_resolve == m.needs_city, (model, overrides_resolve, m.needs_city)
 
 
 @pytest.mark.parametrize("case_id", IDS)
@@ -288,7 +326,7 @@ def test_own_acquisition_flag_matches_the_model(case_id):
     dtype = jnp.float32
     x = jnp.asarray(X_SKY, dtype)
     env = smodels.make_env(1, 1, jnp.asarray(jnp.inf, dtype), jnp.asarray(jnp.inf, dtype))
-    npar, fpar = inst.params(dtype), inst.params(dtype, filter=True)
+    npar, fpar = noise_params(inst, dtype), noise_params(inst, dtype, filter=True)
     key = jax.random.PRNGKey(0)
     out = jax.eval_shape(lambda: m.measure(inst, x, env, key, jnp.int32(0), dtype, npar, fpar))
     assert (out is not None) == m.has_own_acquisition(inst)
@@ -467,9 +505,11 @@ def test_noise_statistics_against_the_stated_sigma(case_id, dtype):
             assert used.sum() >= 3
         w = ((z - h) / sigma)[:, used]
     else:
-        h_ref, sig_ref = ref
+        h_ref, sig_ref, *filt = ref
         # the filter's sigma the engine stores equals the true one by default: the printed one
-        np.testing.assert_allclose(sigma, np.broadcast_to(sig_ref, sigma.shape), rtol=1e-6)
+        # (a drifting sensor's: its white noise)
+        sig_f = filt[0] if filt else sig_ref
+        np.testing.assert_allclose(sigma, np.broadcast_to(sig_f, sigma.shape), rtol=1e-6)
         h_model = np.asarray(inst.meas_model().predict(jnp.asarray(x)), float)
         np.testing.assert_allclose(h_model, h_ref, rtol=1e-12, atol=1e-9)
         w = (z - h_ref) / sig_ref
@@ -504,7 +544,7 @@ def test_engine_acquisition_with_diagnostics_equals_acquire(case_id):
     inst, x, env, out = _draws(case_id, dtype)
     n = 16
     keys = _keys(inst, run_keys(SEED, 0, N), K)[:n]
-    npar, fpar = inst.params(dtype), inst.params(dtype, filter=True)
+    npar, fpar = noise_params(inst, dtype), noise_params(inst, dtype, filter=True)
     xt = jnp.asarray(x, dtype)
     f = jax.jit(jax.vmap(lambda kk: smodels.acquire(inst, xt, env, kk, K, dtype, npar, fpar)))
     got = f(keys)

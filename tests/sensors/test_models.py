@@ -9,6 +9,7 @@ import pytest
 
 from urbannav.sensors import SensorConfig, build_suite, filter_sigma, make_env, measure
 from urbannav.sensors import acquisition as models
+from urbannav.sensors.noise_params import noise_params
 from urbannav.sensors.suite import build_instance
 
 N_MC = 100_000
@@ -212,7 +213,7 @@ def test_dtype_generic_float32():
 def test_traced_params_override():
     """NoiseParams are a pytree: a sweep can vmap over sigma tables without recompiling."""
     inst = _inst(name="lte", type="lte")
-    p = inst.params()
+    p = noise_params(inst)
     scales = jnp.array([1.0, 2.0, 3.0])
     f = jax.vmap(
         lambda s: (

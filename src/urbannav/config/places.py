@@ -12,10 +12,11 @@ from pydantic import (
     model_validator,
 )
 
-from urbannav.config.base import DEG, _Strict
+from urbannav.config.base import DEG, _Strict, _SubFieldError
 from urbannav.errors import InputError
 from urbannav.gnss.frames import check_origin
 from urbannav.states import STATE_NAMES
+from urbannav.vehicle.params import AircraftParams
 
 
 # --------------------------------------------------------------------------- city
@@ -107,6 +108,62 @@ class InitialSigma(_Strict):
         return [getattr(self, n) for n in STATE_NAMES]
 
 
+#: The AircraftParams a ``[vehicle.dispersion]`` may draw: mass, inertia, geometry, air density
+#: and the aerodynamic coefficients (not gravity, not the input limits: the autopilot's)
+DISPERSIBLE: tuple[str, ...] = tuple(
+    f
+    for f in AircraftParams._fields
+    if f != "g_mps2" and not f.endswith("_max_rad") and not f.startswith("thrust_")
+)
+#: largest relative 1-sigma: draws are clipped at 3 sigma, so a parameter keeps its sign
+MAX_RELATIVE_SIGMA = 1.0 / 3.0
+
+
+class DispersionSection(_Strict):
+    """``[vehicle.dispersion]``: the TRUE aircraft of each run drawn about the nominal one (issue
+    32, item 4; the paper's model mismatch is zero). The model-based filters keep the nominal
+    values, so this is the model error a real aircraft has.
+
+    ``relative``: AircraftParams field -> relative 1-sigma ``s``, the run's value ``p (1 + s
+    e)``, ``e ~ N(0, 1)`` clipped to +-3 (so ``s < 1/3`` keeps the sign); ``thrust``: relative
+    1-sigma of the thrust the motor delivers for a command (one factor per run);
+    ``initial_state``: state -> 1-sigma (m, m/s, rad, rad/s) added to the true initial state
+    (the filter's prior is drawn about the dispersed truth, Table 8's convention). All zero
+    by default; with no ``[vehicle.dispersion]`` table nothing is drawn."""
+
+    relative: dict[str, float] = Field(
+        default_factory=dict, description="AircraftParams field -> relative 1-sigma (fraction)"
+    )
+    thrust: float = Field(
+        0.0, ge=0.0, lt=MAX_RELATIVE_SIGMA, description="relative 1-sigma of the thrust"
+    )
+    initial_state: dict[str, float] = Field(
+        default_factory=dict, description="state -> 1-sigma added to the true initial state (SI)"
+    )
+
+    @field_validator("relative")
+    @classmethod
+    def _relative(cls, v: dict[str, float]) -> dict[str, float]:
+        for k, s in v.items():
+            if k not in DISPERSIBLE:
+                raise _SubFieldError(
+                    k, f"not a dispersible aircraft parameter (known: {', '.join(DISPERSIBLE)})", s
+                )
+            if not (math.isfinite(s) and 0.0 <= s < MAX_RELATIVE_SIGMA):
+                raise _SubFieldError(k, "a relative sigma must be in [0, 1/3)", s)
+        return v
+
+    @field_validator("initial_state")
+    @classmethod
+    def _initial(cls, v: dict[str, float]) -> dict[str, float]:
+        for k, s in v.items():
+            if k not in STATE_NAMES:
+                raise _SubFieldError(k, f"not a state (known: {', '.join(STATE_NAMES)})", s)
+            if not (math.isfinite(s) and s >= 0.0):
+                raise _SubFieldError(k, "a sigma must be finite and >= 0", s)
+        return v
+
+
 class VehicleSection(_Strict):
     """``[vehicle]``: aircraft parameter set and overrides (Sec. III.C), Table 8 initial conditions."""
 
@@ -116,6 +173,9 @@ class VehicleSection(_Strict):
     initial_sigma: InitialSigma = Field(default_factory=InitialSigma)
     truth_process_noise: bool = Field(
         False, description="add the filter's Q as white noise to the truth (Eq. 7 w(t))"
+    )
+    dispersion: DispersionSection | None = Field(
+        None, description="per-run draws of the true aircraft (off: the paper's exact model)"
     )
 
 

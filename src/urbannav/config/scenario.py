@@ -198,7 +198,9 @@ def scenario_from_dict(data: Mapping[str, Any], *, file: str = "") -> Scenario:
 def load_scenario(path: str | Path, sets: Iterable[str] = ()) -> Scenario:
     """Read, override (``--set``) and validate a scenario file."""
     data = read_toml(path)
-    data = apply_sets(data, sets)
+    sets = list(sets)
+    if sets:
+        data = apply_sets(data, sets)
     return scenario_from_dict(data, file=str(path))
 
 

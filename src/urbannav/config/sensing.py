@@ -51,10 +51,31 @@ class _SensorCommon(_Strict):
         None, description="classes with a fix: all | none | alt1 | alt12 | 3x3 table"
     )
     round_to_steps: bool = False
+    gate_sigma: float | None = Field(
+        None,
+        gt=0,
+        allow_inf_nan=False,
+        description="innovation gate in standard deviations: a measurement whose normalised "
+        "innovation squared exceeds gate_sigma^2 is not fused (off when unset)",
+    )
+    gate_probability: float | None = Field(
+        None,
+        gt=0,
+        lt=1,
+        allow_inf_nan=False,
+        description="innovation gate by its false-alarm probability: not fused when the NIS "
+        "exceeds the chi-square quantile of 1 - gate_probability (off when unset)",
+    )
 
     @model_validator(mode="after")
     def _model_rules(self) -> _SensorCommon:
-        """The measurement model's own rules on its keys (``SensorModel.check``)."""
+        """The measurement model's own rules on its keys (``SensorModel.check``); one gate."""
+        if self.gate_sigma is not None and self.gate_probability is not None:
+            raise _SubFieldError(
+                "gate_probability",
+                "give gate_sigma or gate_probability, not both",
+                self.gate_probability,
+            )
         problem = _sensor_types.model(_catalogue.defaults(self.type).model).check(self)
         if problem is not None:
             key, message = problem

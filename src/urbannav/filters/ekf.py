@@ -139,10 +139,8 @@ def update(
         if idx is None:
             raise ValueError("give idx (tuple of state indices) or H (m, nx)")
         sel = tuple(int(i) for i in idx)
-        if sequential and jnp.ndim(noise) == 1:
-            # a selection needs no H: ẑ = x_b[idx] (the product H x_b adds exact zeros only)
-            zhat = xb[jnp.asarray(sel)]
-            return sequential_update(state, z, zhat, None, noise, valid, s0, idx=sel, loop=loop)
+        if sequential and jnp.ndim(noise) == 1:  # a selection needs no H (ẑ = x_b[idx])
+            return sequential_update(state, z, None, None, noise, valid, s0, idx=sel, loop=loop)
         H = linalg.selection_matrix(sel, nx, dtype)
     H = jnp.asarray(H, dtype)
     zhat = H @ xb
@@ -167,7 +165,8 @@ def sequential_update(
     ``zhat (m,)`` and ``H (m, nx)``: the predicted measurement and its Jacobian with respect to
     the block starting at row ``s0`` (int or traced), both at the prior mean (the EKF linearises
     once, so the scalar innovations are ``ν̃_j = z_j − ẑ_j − H_j (x_b − x⁻_b)``). ``idx``: the
-    static selection ``H`` stands for, if it is one (then ``c = P[:, s0 + idx_j]``, no product).
+    static selection ``H`` stands for, if it is one (then ``c = P[:, s0 + idx_j]``, no product;
+    ``zhat`` and ``H`` may be None: ``ẑ = x_b[idx]``).
     Cost ``O(m n²)`` elementwise work, no factorisation. ``loop`` (static): the rows through one
     ``lax.scan`` body over the stacked ``(z_j, r_j, column_j)`` or ``(z_j, ẑ_j, r_j, H_j)``, in
     row order, the same arithmetic per row (one body's ops in the program instead of ``m``);
@@ -180,6 +179,8 @@ def sequential_update(
     dtype = x.dtype
     nx = block_size(state)
     n = x.shape[0]
+    if zhat is None:  # a selection: ẑ = x_b[idx] (the product H x_b adds exact zeros only)
+        zhat = jax.lax.dynamic_slice(x, (s0,), (nx,))[jnp.asarray(tuple(int(i) for i in idx))]
     z, zhat, valid = _mask_inputs(z, zhat, valid, dtype)
     sig = jnp.where(valid, jnp.asarray(sigma, dtype), jnp.ones_like(zhat))
     r = sig * sig
@@ -274,6 +275,10 @@ def update_model(
     """EKF update with a :class:`~urbannav.filters.interface.MeasModel`: the linear selection
     path of :func:`update`, or ``h`` linearised at the block's mean, ``H = jacfwd(h)`` (Eq. 10
     with ``ν = z − h(x̂_b)``). ``sequential``, ``loop``: as in :func:`update`."""
+    if model.linear and sequential and jnp.ndim(sigma) == 1:  # the engine's path: a selection
+        s0 = jnp.asarray(linalg.block_start(block_size(state), slot), jnp.int32)
+        sel = tuple(int(i) for i in model.idx)
+        return sequential_update(state, z, None, None, sigma, valid, s0, idx=sel, loop=loop)
     if model.linear:
         return update(
             state,

@@ -93,3 +93,32 @@ def nlos_probability(scene: Scene, mean, cov, sat, offsets, *, mask_deg: float =
     _, el = az_el(d0 / jnp.linalg.norm(d0, axis=-1, keepdims=True))
     above = el > jnp.deg2rad(jnp.asarray(mask_deg, dt))
     return NlosPrediction(p, above, n_out, pts)
+
+
+#: the 27 points around the prior at which :func:`mitigate` tests each ray: the grid of
+#: ``{-1, 0, 1}`` standard deviations per axis (:func:`grid_offsets`)
+PRIOR_OFFSETS = grid_offsets(1.0, 3, 3)
+MITIGATION_MODES = ("none", "3dma-exclude", "3dma-weight")
+
+
+def mitigate(scene: Scene, sat, received, nlos, sigma_m, mode, nlos_sigma_m, mask_deg, mu, cov):
+    """3D-mapping-aided NLOS handling of one acquisition (issue 33; MODELS.md section 9):
+    ``(used (ns,), sigma (ns,), (mitigated NLOS, mitigated LOS))``.
+
+    From the prior position ``N(mu (3,), cov (3, 3))`` the probability ``p_i`` that satellite
+    ``i`` (at ``sat (ns, 3)``) is blocked is the fraction of the 27 points ``mu + L o_j``
+    (``PRIOR_OFFSETS``, ``L L^T = cov``) at which the city blocks its ray
+    (:func:`nlos_probability`). ``mode`` (int, traced: the index in ``MITIGATION_MODES``):
+    ``3dma-exclude`` drops a ``received`` satellite with ``p_i > 0.5``; ``3dma-weight``
+    inflates its sigma, ``sigma_i'^2 = sigma_i^2 + p_i nlos_sigma_m^2``; ``none`` changes
+    nothing. Counted (received, ``p_i > 0.5``, a mode other than none), against the truth's
+    ``nlos (ns,)``: those truly NLOS and those truly LOS (falsely taken for NLOS)."""
+    dtype = jnp.asarray(sigma_m).dtype
+    pb = nlos_probability(scene, mu, cov, sat, PRIOR_OFFSETS, mask_deg=mask_deg).p_blocked
+    pb = pb.astype(dtype)
+    predicted = received & (pb > 0.5) & (mode != 0)
+    used = jnp.where(mode == 1, received & ~predicted, received)
+    inflated = jnp.sqrt(sigma_m * sigma_m + pb * nlos_sigma_m * nlos_sigma_m)
+    sig = jnp.where(mode == 2, inflated, sigma_m).astype(dtype)
+    counts = (jnp.sum(predicted & nlos).astype(dtype), jnp.sum(predicted & ~nlos).astype(dtype))
+    return used, sig, counts

@@ -151,12 +151,15 @@ def fix_statistics(fix: Fix, sat, sigma_m, mask, tables: RaimTables) -> _Stats:
 
 
 def raim_fde(sat, rho, sigma_m, mask, tables: RaimTables, *, x0=None, n_iter: int = 6,
-             reduced: bool = False, max_exclude: int | None = None) -> RaimResult:  # fmt: skip
+             reduced: bool = False, max_exclude: int | None = None,
+             enabled=True) -> RaimResult:  # fmt: skip
     """RAIM FDE on :func:`~urbannav.gnss.receiver.wls_fix` of ``sat (ns, 3)``, ``rho (ns,)``,
     ``sigma_m (ns,)``, ``mask (ns,)`` (module doc), with ``tables`` from :func:`raim_tables`.
     Each fit starts from the previous one (the first from ``x0``) with ``n_iter`` Gauss-Newton
     steps; the first fit is exactly ``wls_fix(sat, rho, sigma_m, mask, x0, n_iter, reduced)``.
-    ``max_exclude`` (static; default ``ns - 5``) bounds the exclusions."""
+    ``max_exclude`` (static; default ``ns - 5``) bounds the exclusions. ``enabled`` (bool,
+    may be traced): False excludes nothing (the fix is then exactly the first fit; the tests
+    are still reported), so one program serves a receiver with and without FDE."""
     mask = jnp.asarray(mask, bool)
     ns = mask.shape[0]
     k_max = max(ns - 5, 0) if max_exclude is None else int(max_exclude)
@@ -169,7 +172,7 @@ def raim_fde(sat, rho, sigma_m, mask, tables: RaimTables, *, x0=None, n_iter: in
 
     def step(carry, _):
         m, fix, st = carry
-        can = st.fail & (fix.n_used >= 6)
+        can = enabled & st.fail & (fix.n_used >= 6)
         worst = jnp.argmax(jnp.where(m, jnp.abs(st.norm), -1.0))
         m_new = jnp.where(can, m & (jnp.arange(ns) != worst), m)
         x = jnp.concatenate([fix.pos_m, fix.clock_m[None]])

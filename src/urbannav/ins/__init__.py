@@ -8,7 +8,9 @@ Self-contained, pure-JAX pieces that the sensor and estimator layers call:
   scale factor, misalignment, white noise, Gauss-Markov bias instability, random walk);
 * :mod:`urbannav.ins.mechanisation` -- strapdown mechanisation in local NED (flat Earth);
 * :mod:`urbannav.ins.error_state` -- the 15-state error-state model (F, G, Phi, Qd, injection
-  and reset).
+  and reset);
+* :mod:`urbannav.ins.filter` -- the error-state EKF on the mechanisation (init, predict,
+  Joseph-form update with injection and reset, GNSS position / velocity measurement rows).
 
 Layer: below ``vehicle`` and ``filters`` (both may import it); imports only ``errors`` and
 ``precision``-floor modules. The truth's specific force is :mod:`urbannav.vehicle.specific_force`.

@@ -39,7 +39,7 @@ import numpy as np
 
 from urbannav.filters import registry
 from urbannav.measurement import MeasModel
-from urbannav.sim.setup import build_suite
+from urbannav.sensors.suite import build_suite
 
 
 def variance_factor(particles: int, scalars: int = 1) -> float:
@@ -75,7 +75,7 @@ def scalar_rates(scenario) -> list[SensorRate]:
     dt = scenario.montecarlo.dt_s
     return [
         SensorRate(i.name, len(i.idx), 1.0 / (i.schedule.period_steps * dt))
-        for i in build_suite(scenario)
+        for i in build_suite(scenario.sensors, scenario.montecarlo.dt_s)
     ]
 
 

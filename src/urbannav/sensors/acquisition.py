@@ -23,7 +23,7 @@ import numpy as np
 from urbannav.sensors import noise as _noise
 from urbannav.sensors import schedule as _schedule
 from urbannav.sensors import types as _types
-from urbannav.sensors.noise_params import NoiseParams
+from urbannav.sensors.noise_params import NoiseParams, noise_params
 
 
 class Env(NamedTuple):
@@ -72,31 +72,31 @@ def _float_dtype(x) -> Any:
     return dt if jnp.issubdtype(dt, jnp.floating) else jnp.result_type(float)
 
 
-def _sigma_valid(inst, env: Env, p: NoiseParams, dtype):
-    """(sigma (m,), valid ()) of ``inst`` in ``env`` under parameters ``p``: its model's."""
-    return _types.model(inst.model).sigma_valid(inst, env, p, dtype)
-
-
 def measure(
-    inst, x_true, env: Env, key, params: NoiseParams | None = None, model=None
+    inst, x_true, env: Env, key, params: NoiseParams | None = None, model=None, state=None
 ) -> Measurement:
     """Eq. 4 for one instance: ``z = x_true[idx] + sigma * N(0, I_m)``.
 
     x_true (12,) true state; env: ``Env`` at the true position; key: the acquisition's PRNG key
-    (``noise.acquisition_key``); params: override of ``inst.params()`` (e.g. traced for a
+    (``noise.acquisition_key``); params: override of ``noise_params(inst)`` (e.g. traced for a
     sweep). ``valid`` covers the environment only (availability table, wall in range,
     intersection policy); AND it with the schedule (``measure_at`` does). ``model``: a
     measurement model to use instead of the instance's (the ground-relative speed in wind,
-    urbannav.wind.ground).
+    urbannav.wind.ground). ``state``: the error process's state at this acquisition, for a
+    model with one (:meth:`SensorModel.init_state`): ``z = h(x) + e(state) + sigma N(0, I)``.
     """
     x_true = jnp.asarray(x_true)
     dtype = _float_dtype(x_true)
-    p = inst.params(dtype) if params is None else params
-    sigma, valid = _sigma_valid(inst, env, p, dtype)
+    p = noise_params(inst, dtype) if params is None else params
+    sigma, valid = _types.model(inst.model).sigma_valid(inst, env, p, dtype)
     sigma = jnp.where(valid, sigma, jnp.ones_like(sigma)).astype(dtype)
     hx = (inst.meas_model() if model is None else model).predict(x_true).astype(dtype)
     eps = jax.random.normal(key, hx.shape, dtype)
-    return Measurement(hx + sigma * eps, sigma, jnp.asarray(valid, bool))
+    z = hx + sigma * eps
+    if state is not None:  # static: a drifting error (its own stream, the draw above unchanged)
+        m = _types.model(inst.model)
+        z = z + m.state_error(inst, state, x_true, env, dtype, p).astype(dtype)
+    return Measurement(z, sigma, jnp.asarray(valid, bool))
 
 
 def filter_sigma(inst, env: Env, dtype=None, params: NoiseParams | None = None) -> jax.Array:
@@ -104,11 +104,11 @@ def filter_sigma(inst, env: Env, dtype=None, params: NoiseParams | None = None) 
 
     Equals the true sigma unless the configuration set ``filter_noise``. Where the true
     measurement would be invalid the value is the placeholder 1. ``params``: the filter's
-    noise parameters as (traced) arrays, default ``inst.params(dtype, filter=True)``.
+    noise parameters as (traced) arrays, default ``noise_params(inst, dtype, filter=True)``.
     """
     dtype = _float_dtype(env.wall_left_m) if dtype is None else dtype
-    p = inst.params(dtype, filter=True) if params is None else params
-    sigma, valid = _sigma_valid(inst, env, p, dtype)
+    p = noise_params(inst, dtype, filter=True) if params is None else params
+    sigma, valid = _types.model(inst.model).sigma_valid(inst, env, p, dtype)
     return jnp.where(valid, sigma, jnp.ones_like(sigma)).astype(dtype)
 
 
@@ -116,21 +116,21 @@ def available(inst, env: Env, params: NoiseParams | None = None) -> jax.Array:
     """Whether the environment allows ``inst`` a measurement at the true position (bool ``()``):
     its model's availability (the class table, and e.g. a camera's wall in range)."""
     dtype = _float_dtype(env.wall_left_m)
-    p = inst.params(dtype) if params is None else params
-    return _sigma_valid(inst, env, p, dtype)[1]
+    p = noise_params(inst, dtype) if params is None else params
+    return _types.model(inst.model).sigma_valid(inst, env, p, dtype)[1]
 
 
 def _own_params(inst, dtype, params, filter_params):
     """The true and filter :class:`NoiseParams` for a model's own hooks (default the
     instance's own, as arrays of ``dtype``)."""
     if params is None:
-        params = inst.params(dtype)
+        params = noise_params(inst, dtype)
     if filter_params is None:
-        filter_params = inst.params(dtype, filter=True)
+        filter_params = noise_params(inst, dtype, filter=True)
     return params, filter_params
 
 
-def acquire(inst, x_true, env: Env, key, k, dtype, params=None, filter_params=None):
+def acquire(inst, x_true, env: Env, key, k, dtype, params=None, filter_params=None, prior=None):
     """What sensor ``inst`` stores in its delay line at acquisition step ``k`` (the engine's
     stage 4): ``(z (m,), filter_sigma (m,), valid (), aux)``.
 
@@ -143,15 +143,47 @@ def acquire(inst, x_true, env: Env, key, k, dtype, params=None, filter_params=No
     :func:`measure` (``z = h(x_true) + sigma N(0, I)``), the filter's sigma by
     :func:`filter_sigma`, and ``aux = ()``; ``params`` / ``filter_params``: the true and the
     filter's :class:`NoiseParams` as (traced) engine inputs (default the instance's own), so a
-    study over noise levels and availability shares one program."""
+    study over noise levels and availability shares one program. ``prior``: the filter's
+    latest ``(mean, cov)`` for a model that :meth:`~SensorModel.uses_prior`."""
     model = _types.model(inst.model)
     if model.has_own_acquisition(inst):
         params, filter_params = _own_params(inst, dtype, params, filter_params)
-        out = model.measure(inst, x_true, env, key, k, dtype, params, filter_params)
+        kw = {"prior": prior} if prior is not None else {}
+        out = model.measure(inst, x_true, env, key, k, dtype, params, filter_params, **kw)
         if out is not None:
             return out
     meas = measure(inst, x_true, env, key, params)
     return meas.z, filter_sigma(inst, env, dtype, filter_params), meas.valid, ()
+
+
+def has_state(inst) -> bool:
+    """Whether ``inst``'s errors have memory (static: its model's
+    :meth:`~SensorModel.init_state` is not None; checked on a zero key)."""
+    m = _types.model(inst.model)
+    probe = jax.eval_shape(
+        lambda: m.init_state(inst, jax.random.PRNGKey(0), jnp.float32, noise_params(inst))
+    )
+    return probe is not None
+
+
+def init_state(inst, key, dtype, params=None):
+    """The error process's state at the start of a run (``None`` without one); ``key``: the
+    sensor's state key (:func:`urbannav.sensors.noise.state_key`)."""
+    params = noise_params(inst, dtype) if params is None else params
+    return _types.model(inst.model).init_state(inst, key, dtype, params)
+
+
+def acquire_with_state(
+    inst, x_true, env: Env, key, state_step_key, period_s, dtype, state, params, filter_params
+):
+    """:func:`acquire` for a sensor whose errors have memory: the state advanced over the
+    ``period_s`` since the previous acquisition (:meth:`SensorModel.advance_state`, with
+    ``state_step_key``), then Eq. 4 plus its error, ``z = h(x) + e(state) + sigma N(0, I)``.
+    Returns ``((z, filter_sigma, valid, ()), state)``."""
+    model = _types.model(inst.model)
+    state = model.advance_state(inst, state, state_step_key, period_s, dtype, params)
+    meas = measure(inst, x_true, env, key, params, state=state)
+    return (meas.z, filter_sigma(inst, env, dtype, filter_params), meas.valid, ()), state
 
 
 def never_available(inst) -> bool:
@@ -164,6 +196,12 @@ def never_available(inst) -> bool:
     if table is None:
         return False
     return not bool(np.any(np.asarray(table, dtype=bool)))
+
+
+def uses_prior(inst) -> bool:
+    """Whether ``inst``'s acquisition is aided by the filter's latest estimate (static:
+    :meth:`SensorModel.uses_prior`)."""
+    return bool(_types.model(inst.model).uses_prior(inst))
 
 
 def own_acquisition(inst) -> bool:
@@ -180,7 +218,9 @@ def aux_template(inst, dtype) -> Any:
         return ()
     x = jnp.zeros((12,), dtype)
     env = make_env(1, 1, jnp.asarray(jnp.inf, dtype), jnp.asarray(jnp.inf, dtype))
-    out = jax.eval_shape(lambda: acquire(inst, x, env, jax.random.PRNGKey(0), jnp.int32(0), dtype))
+    prior = (x, jnp.eye(12, dtype=dtype)) if uses_prior(inst) else None  # shapes only
+    key = jax.random.PRNGKey(0)
+    out = jax.eval_shape(lambda: acquire(inst, x, env, key, jnp.int32(0), dtype, prior=prior))
     return out[3]
 
 
@@ -197,11 +237,13 @@ def diagnostics(inst, x_true, env: Env, k, dtype, params=None) -> tuple:
     the instance's); ``()`` when it has none."""
     if not diagnostic_names(inst):
         return ()
-    params = inst.params(dtype) if params is None else params
+    params = noise_params(inst, dtype) if params is None else params
     return tuple(_types.model(inst.model).diagnostics(inst, x_true, env, k, dtype, params))
 
 
-def acquire_diagnostics(inst, x_true, env: Env, key, k, dtype, params=None, filter_params=None):
+def acquire_diagnostics(
+    inst, x_true, env: Env, key, k, dtype, params=None, filter_params=None, prior=None
+):
     """:func:`acquire` and :func:`diagnostics` of one acquisition at step ``k``: ``((z, filter
     sigma, valid, aux), diagnostics tuple)``. A model with its own acquisition may compute both
     from one evaluation of its geometry (:meth:`SensorModel.measure_diagnostics`; GNSS: one
@@ -210,10 +252,13 @@ def acquire_diagnostics(inst, x_true, env: Env, key, k, dtype, params=None, filt
     model = _types.model(inst.model)
     if model.has_own_acquisition(inst):
         params, filter_params = _own_params(inst, dtype, params, filter_params)
-        out = model.measure_diagnostics(inst, x_true, env, key, k, dtype, params, filter_params)
+        kw = {"prior": prior} if prior is not None else {}
+        out = model.measure_diagnostics(
+            inst, x_true, env, key, k, dtype, params, filter_params, **kw
+        )
         if out is not None:
             return out[0], tuple(out[1])
-    acq = acquire(inst, x_true, env, key, k, dtype, params, filter_params)
+    acq = acquire(inst, x_true, env, key, k, dtype, params, filter_params, prior)
     return acq, diagnostics(inst, x_true, env, k, dtype, params)
 
 

@@ -5,6 +5,10 @@ from __future__ import annotations
 from typing import Any, NamedTuple
 
 import jax
+import jax.numpy as jnp
+import numpy as np
+
+from urbannav.sensors import types
 
 
 class NoiseParams(NamedTuple):
@@ -22,3 +26,19 @@ class NoiseParams(NamedTuple):
     sigma_table: jax.Array
     available: jax.Array
     options: Any = ()
+
+
+def noise_params(inst, dtype=None, *, filter: bool = False) -> NoiseParams:
+    """The true (or, with ``filter``, the filter's) noise parameters of ``inst`` (a
+    :class:`~urbannav.sensors.suite.SensorInstance`) as arrays of ``dtype`` (default: JAX's
+    float): its ``sigma_table`` / ``filter_sigma_table`` ``(m, 3, 3)``, its availability
+    ``(3, 3)`` and its model's traced options
+    (:meth:`~urbannav.sensors.types.base.SensorModel.traced_options`). The engine's inputs
+    (``Arrays.noise``), so that a study over noise levels and availability shares one program."""
+    dtype = jnp.result_type(float) if dtype is None else dtype
+    table = inst.filter_sigma_table if filter else inst.sigma_table
+    return NoiseParams(
+        sigma_table=jnp.asarray(np.asarray(table, dtype=float), dtype),
+        available=jnp.asarray(np.asarray(inst.availability, dtype=bool)),
+        options=types.model(inst.model).traced_options(inst, dtype, filter),
+    )

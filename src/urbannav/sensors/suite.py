@@ -22,16 +22,16 @@ building), or a 3x3 nested list of booleans ``[ALT-1][SL-1]``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import jax.numpy as jnp
 import numpy as np
+from scipy.stats import chi2
 
 from urbannav.errors import InputError
 from urbannav.sensors import catalogue, noise, types
-from urbannav.sensors.noise_params import NoiseParams
 from urbannav.sensors.schedule import Schedule, from_seconds
 
 AVAILABILITY_PRESETS: dict[str, tuple[tuple[bool, ...], ...]] = {
@@ -61,6 +61,8 @@ class SensorConfig:
         filter_noise: Mapping[str, Any] | None = None,
         availability: Any = None,
         round_to_steps: bool = False,
+        gate_sigma: float | None = None,
+        gate_probability: float | None = None,
         **options: Any,
     ) -> None:
         known = types.all_fields()
@@ -77,6 +79,8 @@ class SensorConfig:
         self.filter_noise = dict(filter_noise or {})
         self.availability = availability
         self.round_to_steps = round_to_steps
+        self.gate_sigma = gate_sigma
+        self.gate_probability = gate_probability
         self.options = {k: v for k, v in options.items() if v is not None}
 
     def __getattr__(self, key: str) -> Any:
@@ -114,6 +118,9 @@ class SensorInstance:
     availability: tuple[tuple[bool, ...], ...]
     model: str = "table"  #: measurement model (``urbannav.sensors.types``)
     extra: Any = None  #: the model's static parameters (e.g. RangeParams)
+    #: the innovation gate: the NIS above which a measurement is not fused (``inf``: no gate;
+    #: :func:`gate_threshold`)
+    gate_nis: float = math.inf
 
     @property
     def m(self) -> int:
@@ -123,16 +130,6 @@ class SensorInstance:
     def meas_model(self):
         """The :class:`~urbannav.filters.interface.MeasModel` of this instance."""
         return types.model(self.model).meas_model(self)
-
-    def params(self, dtype=None, *, filter: bool = False) -> NoiseParams:
-        """Noise parameters as arrays of ``dtype`` (true ones, or the filter's if ``filter``)."""
-        dtype = jnp.result_type(float) if dtype is None else dtype
-        table = self.filter_sigma_table if filter else self.sigma_table
-        return NoiseParams(
-            sigma_table=jnp.asarray(np.asarray(table, dtype=float), dtype),
-            available=jnp.asarray(np.asarray(self.availability, dtype=bool)),
-            options=types.model(self.model).traced_options(self, dtype, filter),
-        )
 
 
 @dataclass(frozen=True)
@@ -226,6 +223,7 @@ def build_instance(cfg: SensorConfig, dt_s: float) -> SensorInstance:
         field_prefix=prefix,
     )
     res = sm.configure(cfg, d, float(rate), prefix)
+    m = len(res.sigma_table)
     return SensorInstance(
         name=cfg.name,
         type=cfg.type,
@@ -234,12 +232,53 @@ def build_instance(cfg: SensorConfig, dt_s: float) -> SensorInstance:
         schedule=sched,
         rate_hz=float(rate),
         delay_s=float(delay),
-        sigma_table=res.sigma_table,
-        filter_sigma_table=res.filter_sigma_table,
+        sigma_table=_frozen(res.sigma_table),
+        filter_sigma_table=_frozen(res.filter_sigma_table),
         availability=_availability(cfg.availability, f"{prefix}.availability"),
         model=d.model,
         extra=res.extra,
+        gate_nis=gate_threshold(cfg.gate_sigma, cfg.gate_probability, m, prefix),
     )
+
+
+def gate_threshold(
+    gate_sigma: float | None, gate_probability: float | None, m: int, prefix: str = "sensors"
+) -> float:
+    """The NIS threshold ``gamma`` of a sensor's innovation gate (issue 33; MODELS.md section 9):
+    the measurement is not fused when ``nu^T S^-1 nu > gamma``.
+
+    ``gate_sigma = g``: ``gamma = g^2``, i.e. the innovation's Mahalanobis distance exceeds
+    ``g`` standard deviations (for a scalar measurement PX4 EKF2's innovation test ratio
+    ``nu^2 / (g^2 S) > 1``; PX4's default is 5); its false-alarm probability for an ``m``-row
+    measurement is ``P(chi2_m > g^2)``. ``gate_probability = alpha``: ``gamma =
+    chi2.isf(alpha, m)``, so that a consistent filter rejects a fraction ``alpha`` of correct
+    measurements (``m`` = the sensor's rows; for a GNSS in tight coupling, whose rows can be
+    partly missing, the full ``m``: a conservative gate). Neither: ``inf`` (no gate)."""
+    if gate_sigma is not None and gate_probability is not None:
+        raise InputError(
+            "give gate_sigma or gate_probability, not both",
+            field=f"{prefix}.gate_probability",
+            value=gate_probability,
+        )
+    if gate_sigma is not None:
+        g = float(gate_sigma)
+        if not (math.isfinite(g) and g > 0):
+            raise InputError("must be a finite number > 0", field=f"{prefix}.gate_sigma", value=g)
+        return g * g
+    if gate_probability is not None:
+        a = float(gate_probability)
+        if not (0.0 < a < 1.0):
+            raise InputError(
+                "must be a probability in (0, 1)", field=f"{prefix}.gate_probability", value=a
+            )
+        return float(chi2.isf(a, m))
+    return math.inf
+
+
+def _frozen(tables) -> tuple:
+    """``(m, 3, 3)`` sigma tables (arrays or nested sequences) as nested tuples of floats:
+    hashable, so that the instance is a static argument."""
+    return tuple(tuple(tuple(float(x) for x in row) for row in t) for t in tables)
 
 
 def _takes(sensor_type: str, name: str) -> bool:
@@ -256,17 +295,28 @@ def resolve_suite(suite: Suite, city, site=None) -> Suite:
 
     ``site``: where and when (:class:`urbannav.gnss.site.Site`: the city's geodetic origin,
     the scenario's UTC epoch, the clock step), for a model that needs it (GNSS: the
-    satellites over the city); every model's :meth:`SensorModel.resolve` takes both."""
-    out = tuple(types.model(i.model).resolve(i, city, site=site) for i in suite)
-    return Suite(out, suite.dt_s)
+    satellites over the city); the models that need the city (``SensorModel.needs_city``)
+    bind it in :meth:`SensorModel.resolve`, which takes both; the others are kept as they are."""
+    out = []
+    for inst in suite:
+        m = types.model(inst.model)
+        out.append(m.resolve(inst, city, site=site) if m.needs_city else inst)
+    return Suite(tuple(out), suite.dt_s)
 
 
-def build_suite(configs: Sequence[SensorConfig], dt_s: float) -> Suite:
+def build_suite(
+    configs: Sequence[SensorConfig] | Mapping[str, Any], dt_s: float, *, city=None, site=None
+) -> Suite:
     """Validate and compile sensor configurations into a ``Suite``.
 
-    Disabled sensors are dropped (but still validated); names must be unique and non-empty;
-    instances are ordered by name so the suite does not depend on the order of the file.
+    ``configs``: :class:`SensorConfig` objects, or a scenario's ``[sensors]`` mapping (name ->
+    section: a pydantic model or a dict of the same keys). Disabled sensors are dropped (but
+    still validated); names must be unique and non-empty; instances are ordered by name so the
+    suite does not depend on the order of the file. With ``city`` (and ``site``), what the
+    models take from the city is bound too (:func:`resolve_suite`).
     """
+    if isinstance(configs, Mapping):
+        configs = [SensorConfig(name=name, **_section_dict(s)) for name, s in configs.items()]
     seen: dict[str, int] = {}
     hashes: dict[int, str] = {}
     instances = []
@@ -288,7 +338,16 @@ def build_suite(configs: Sequence[SensorConfig], dt_s: float) -> Suite:
         if cfg.enabled:
             instances.append(inst)
     instances.sort(key=lambda i: i.name)
-    return Suite(tuple(instances), float(dt_s))
+    suite = Suite(tuple(instances), float(dt_s))
+    return suite if city is None else resolve_suite(suite, city, site)
+
+
+def _section_dict(section: Any) -> dict[str, Any]:
+    """A scenario's sensor section as keyword arguments of :class:`SensorConfig` (unset keys
+    left out, so the catalogue defaults apply)."""
+    if isinstance(section, Mapping):
+        return {k: v for k, v in section.items() if v is not None}
+    return section.model_dump(exclude_none=True)
 
 
 def paper_suite(test: int, *, delay: bool = True) -> list[SensorConfig]:

@@ -28,15 +28,14 @@ from jax import lax
 from urbannav.city.classify import classify
 from urbannav.city.geometry import wall_distance
 from urbannav.sensors import acquisition as smodels
-from urbannav.sensors import delay_line
+from urbannav.sensors import delay_line, stage
 from urbannav.sensors import noise as snoise
-from urbannav.sensors.schedule import is_acquisition
 from urbannav.sensors.schedule import traced as traced_schedule
 from urbannav.sim import streams
 from urbannav.sim.setup import Arrays, Model
 from urbannav.states import PSI, XE, XN
 from urbannav.states import H as H_IDX
-from urbannav.vehicle import guidance, integrate
+from urbannav.vehicle import dispersion, guidance, integrate
 from urbannav.vehicle.dynamics import derivatives
 from urbannav.wind import field as air_field
 from urbannav.wind import ground as air_ground
@@ -57,6 +56,12 @@ class Carry(NamedTuple):
     #: (n_diag,) the sensors' diagnostics of their latest acquisitions (``Record.diag``);
     #: None without sensors that have diagnostics
     diag: Any = None
+    #: (2, n_sensors) int32 with an innovation gate: measurements tested and rejected so far
+    #: (``Record.gate_tested`` / ``gate_rejected``); None without a gated sensor
+    gate: Any = None
+    #: per sensor, the state of its error process (a drifting bias) or None; None when no
+    #: sensor has one
+    sstate: Any = None
 
 
 class Record(NamedTuple):
@@ -90,6 +95,12 @@ class Record(NamedTuple):
     #: (n_rec+1, 2) estimated (w_N, w_E) and its 1-sigma, with ``filter.wind = "estimate"``
     wind_estimate: Any = None
     wind_std: Any = None
+    #: (n_rec+1, n_sensors) int32 with an innovation gate (``[sensors.NAME] gate_sigma`` or
+    #: ``gate_probability``): the measurements each sensor had tested against its gate, and
+    #: those the gate rejected, counted from the start to the record (an ungated sensor: its
+    #: fusions, none rejected); None without a gated sensor
+    gate_tested: Any = None
+    gate_rejected: Any = None
 
 
 def diagnostic_names(model: Model) -> tuple[tuple[str, str], ...]:
@@ -160,6 +171,11 @@ def make_run(model: Model, *, record_gain: bool = False):
     air = model.air  # static AirConfig, or None (still air)
     n_x = int(model.arrays.P0.shape[0])  # 12, or 14 with the wind estimated
     has_wind = air is not None or n_x > 12
+    has_gate = model.arrays.gates is not None  # static: some sensor has an innovation gate
+    # sensors whose acquisition the filter's latest estimate aids (GNSS 3DMA), static
+    aided = [smodels.uses_prior(inst) for inst in suite]
+    # sensors whose errors have memory (their state in the carry), static
+    stateful = [smodels.has_state(inst) for inst in suite]
     # sensors measuring a ground-relative speed (GPS speed, optical flow): in wind, the truth
     # measures |v_g| (urbannav.wind.ground); in still air the plain model, unchanged
     ground = [
@@ -179,38 +195,12 @@ def make_run(model: Model, *, record_gain: bool = False):
         traced_schedules = tuple(traced_schedule(arrays.schedules[i]) for i in range(n_s))
         x0 = arrays.x0
         q_sd = jnp.sqrt(arrays.Q_truth)
-
-        def sense(i, k, x, env, line, dg=None):
-            """Stage 4 for sensor i at step k: acquire if due (into its delay line), read what
-            arrives; ``dg``: a sensor with diagnostics, those of its latest acquisition (kept,
-            or replaced by the new acquisition's)."""
-            inst, sch = suite[i], traced_schedules[i]
-            npar, fpar = arrays.noise[i]  # true and filter noise parameters (traced)
-
-            def measure():  # (z, filter sigma, valid, aux): Eq. 4 or the model's own
-                kk = snoise.acquisition_key(skeys[i], k)
-                if ground[i] is not None:  # static: x is [x (12,), wind_ned (3,)]
-                    meas = smodels.measure(inst, x, env, kk, npar, model=ground[i])
-                    return meas.z, smodels.filter_sigma(inst, env, dtype, fpar), meas.valid, ()
-                xt = x[:12] if air is not None else x
-                return smodels.acquire(inst, xt, env, kk, k, dtype, npar, fpar)
-
-            if dg is None:  # static: no diagnostics
-                line = delay_line.push(line, sch, k, measure)
-                return line, delay_line.read(line, sch, k), None
-
-            def acquire(c):  # the acquisition and its diagnostics from one evaluation
-                kk = snoise.acquisition_key(skeys[i], k)
-                if ground[i] is not None:  # static
-                    out = measure()
-                    vals = smodels.diagnostics(inst, x[:12], env, k, dtype, npar)
-                else:
-                    xt = x[:12] if air is not None else x
-                    out, vals = smodels.acquire_diagnostics(inst, xt, env, kk, k, dtype, npar, fpar)
-                return delay_line.push(c[0], sch, k, lambda: out), _stack(vals, dtype)
-
-            line, dg = lax.cond(is_acquisition(sch, k), acquire, lambda c: c, (line, dg))
-            return line, delay_line.read(line, sch, k), dg
+        # the true aircraft: nominal, or this run's draw with [vehicle.dispersion] (static);
+        # the controller and the filter keep the nominal parameters
+        params_true, thrust_factor = params, None
+        if arrays.dispersion is not None:
+            k_disp = jax.random.fold_in(key, streams.DISPERSION_DOMAIN)
+            params_true, x0, thrust_factor = dispersion.draw(params, x0, arrays.dispersion, k_disp)
 
         def one_step(c: Carry, k_eta) -> tuple[Carry, Any]:
             k, eta = k_eta  # eta: this step's Dryden noise (None without turbulence)
@@ -225,8 +215,9 @@ def make_run(model: Model, *, record_gain: bool = False):
                 air_c, air_env = air_field.advance_air(
                     air, arrays.air, c.air, c.x, k, model.dt_s, eta
                 )
+            u_true = u if thrust_factor is None else u.at[3].multiply(thrust_factor)
             x_next = truth_step(
-                c.x, u, air_env, streams.step_key(k_truth, k), params=params, q_sd=q_sd
+                c.x, u_true, air_env, streams.step_key(k_truth, k), params=params_true, q_sd=q_sd
             )
             k1 = k + 1
             # 3. environment at the true position
@@ -237,9 +228,34 @@ def make_run(model: Model, *, record_gain: bool = False):
                 x_sense = jnp.concatenate([x_next, air_c.wind])
             # 4. sensors: acquisitions into the delay lines, arrivals out
             lines, arrivals, diags = [], [], []
+            sstates = list(c.sstate) if c.sstate is not None else None
             for i in range(n_s):
                 dg = None if not n_diags[i] else c.diag[offsets[i] : offsets[i] + n_diags[i]]
-                line, arr, dg = sense(i, k1, x_sense, env, c.lines[i], dg)
+                npar, fpar = arrays.noise[i]  # true and filter noise parameters (traced)
+                extra = {}
+                if stateful[i]:  # static: the state and the (traced) period between acquisitions
+                    period_s = traced_schedules[i].period_steps * jnp.asarray(model.dt_s, dtype)
+                    extra = {"state": sstates[i], "period_s": period_s}
+                res = stage.sense(
+                    suite[i],
+                    traced_schedules[i],
+                    c.lines[i],
+                    k1,
+                    skeys[i],
+                    x_sense,
+                    env,
+                    dtype,
+                    npar,
+                    fpar,
+                    truth_model=ground[i],
+                    in_air=air is not None,
+                    diag=dg,
+                    prior=(lambda fs=c.fstate: filt.mean_cov(fs)) if aided[i] else None,
+                    **extra,
+                )
+                line, arr, dg = res[:3]
+                if stateful[i]:
+                    sstates[i] = res[3]
                 lines.append(line)
                 arrivals.append(arr)
                 if dg is not None:
@@ -254,21 +270,36 @@ def make_run(model: Model, *, record_gain: bool = False):
                 streams.step_key(k_filt, k1),
                 schedules=traced_schedules,
                 key_index=arrays.sensor_keys,
+                gates=arrays.gates,
             )
-            nis_sum, nis_cnt = c.nis_sum, c.nis_count
+            nis_sum, nis_cnt, gate = c.nis_sum, c.nis_count, c.gate
             if n_s:
-                fused = jnp.isfinite(info.nis)
+                fused = jnp.isfinite(info.nis)  # tested, where a sensor has a gate
                 nis_sum = nis_sum + jnp.where(fused, info.nis, 0.0)
                 nis_cnt = nis_cnt + fused.astype(jnp.int32)
+            if has_gate:  # static
+                gate = gate + jnp.stack([fused, info.rejected]).astype(jnp.int32)
             ys = None
             if record_gain:
                 ge = jnp.where(jnp.isfinite(info.gain_error), info.gain_error, 0.0)
                 gn = jnp.where(jnp.isfinite(info.gain_norm), info.gain_norm, 0.0)
                 # stacked over the sensors fused in this step, per form (gain_reference.FORMS)
                 ys = (jnp.sqrt(jnp.sum(ge**2, axis=0)), jnp.sqrt(jnp.sum(gn**2, axis=0)))
-            return Carry(x_next, fs, tuple(lines), nis_sum, nis_cnt, air=air_c, diag=diag), ys
+            sst = tuple(sstates) if sstates is not None else None
+            c = Carry(
+                x_next,
+                fs,
+                tuple(lines),
+                nis_sum,
+                nis_cnt,
+                air=air_c,
+                diag=diag,
+                gate=gate,
+                sstate=sst,
+            )
+            return c, ys
 
-        def snapshot(x, fs, k, air_s=None, diag=None):
+        def snapshot(x, fs, k, air_s=None, diag=None, gate=None):
             xm, P = filt.mean_cov(fs)
             env = environment(city, x)
             avail = [
@@ -285,6 +316,8 @@ def make_run(model: Model, *, record_gain: bool = False):
                 out = out + (wind,)
                 if n_x > 12:
                     out = out + (xm[12:14], sd[12:14])
+            if has_gate:  # static: the gate's counts so far (tested, rejected)
+                out = out + (gate[0], gate[1])
             return out
 
         def block(c: Carry, j):
@@ -294,7 +327,7 @@ def make_run(model: Model, *, record_gain: bool = False):
             if air is not None:
                 eta = air_field.block_noise(air, streams.step_key(k_air, j), R, dtype)
             c, ys = lax.scan(one_step, c, (ks, eta))
-            return c, (snapshot(c.x, c.fstate, (j + 1) * R, c.air, c.diag), ys)
+            return c, (snapshot(c.x, c.fstate, (j + 1) * R, c.air, c.diag, c.gate), ys)
 
         air0 = None
         x0_filter = x0
@@ -332,8 +365,19 @@ def make_run(model: Model, *, record_gain: bool = False):
             nis_count=jnp.zeros((n_s,), jnp.int32),
             air=air0,
             diag=diag0,
+            gate=jnp.zeros((2, n_s), jnp.int32) if has_gate else None,
+            sstate=(
+                tuple(
+                    smodels.init_state(inst, snoise.state_key(skeys[i]), dtype, arrays.noise[i][0])
+                    if stateful[i]
+                    else None
+                    for i, inst in enumerate(suite)
+                )
+                if any(stateful)
+                else None
+            ),
         )
-        first = snapshot(x0, fstate, 0, air0, diag0)
+        first = snapshot(x0, fstate, 0, air0, diag0, carry0.gate)
         carry, (recs, ys) = lax.scan(block, carry0, jnp.arange(n_rec))
         stacked = [jnp.concatenate([f[None], r], axis=0) for f, r in zip(first, recs, strict=True)]
         gains = {}
@@ -342,6 +386,9 @@ def make_run(model: Model, *, record_gain: bool = False):
                 "gain_error": ys[0].reshape((-1, *ys[0].shape[2:])),
                 "gain_norm": ys[1].reshape((-1, *ys[1].shape[2:])),
             }
+        if has_gate:  # static: popped from the end first
+            gains["gate_rejected"] = stacked.pop()
+            gains["gate_tested"] = stacked.pop()
         if has_wind:  # static: popped from the end, before the diagnostics
             if n_x > 12:
                 gains["wind_std"] = stacked.pop()

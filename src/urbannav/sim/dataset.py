@@ -56,6 +56,9 @@ def to_dataset(rec: dict[str, np.ndarray], model: Model, *, seed: int) -> xr.Dat
         ds["wind_estimate"] = (("run", "time", "wind_axis_h"), rec["wind_estimate"])
         ds["wind_std"] = (("run", "time", "wind_axis_h"), rec["wind_std"])
         ds = ds.assign_coords(wind_axis_h=["w_N", "w_E"])
+    if "gate_tested" in rec:  # the innovation gates: counts from the start to each record
+        ds["gate_tested"] = (("run", "time", "sensor"), rec["gate_tested"].astype(np.int32))
+        ds["gate_rejected"] = (("run", "time", "sensor"), rec["gate_rejected"].astype(np.int32))
     if "diag" in rec:  # the sensors' per-step diagnostics, one variable each: gnss_hdop, ...
         names = diagnostic_names(model)
         for c, (sensor, name) in enumerate(names):

@@ -60,6 +60,9 @@ class FusedSensor(NamedTuple):
     #: clone slots when padded beyond ``max_in_flight`` (a study's shared program; see
     #: :class:`urbannav.sensors.schedule.Capacity`); None: as the schedule needs
     slots: int | None = None
+    #: static: the sensor has an innovation gate (its NIS threshold is the traced
+    #: ``gates[i]`` of :meth:`Filter.step`)
+    gated: bool = False
 
     @property
     def schedule(self) -> sched.Schedule:
@@ -72,7 +75,8 @@ class FusedSensor(NamedTuple):
 
 class FilterInfo(NamedTuple):
     """Per-step output: ``mean (nx,)``, ``std (nx,)`` of the current state after the step, and
-    ``nis (n_sensors,)`` (NaN for sensors with nothing fused at this step)."""
+    ``nis (n_sensors,)`` (NaN for sensors with nothing fused at this step; a measurement the
+    gate rejected keeps its NIS: the NIS of every tested measurement)."""
 
     mean: jnp.ndarray
     std: jnp.ndarray
@@ -82,6 +86,9 @@ class FilterInfo(NamedTuple):
     #: forms of ``filters.gain_reference.FORMS`` (raw first); else None.
     gain_error: jnp.ndarray | None = None
     gain_norm: jnp.ndarray | None = None
+    #: with a gated sensor: ``(n_sensors,)`` bool, the gate rejected this step's measurement
+    #: (False for an ungated sensor or nothing arriving); else None
+    rejected: jnp.ndarray | None = None
 
 
 class Filter(NamedTuple):
@@ -206,16 +213,24 @@ def make_filter(
         offsets.append(total)
         total += c
     models = [s.meas_model for s in sensors]
+    gated = [bool(s.gated) for s in sensors]
 
     def init(key, x0, P0):
         x0 = jnp.asarray(x0)
         return est.init(key, x0, jnp.asarray(P0, x0.dtype), total)
 
-    def step(fstate, u, k, arrivals, key, schedules=None, key_index=None):
+    def step(fstate, u, k, arrivals, key, schedules=None, key_index=None, gates=None):
         """``schedules``: per sensor, the :class:`~urbannav.sensors.schedule.Schedule` as
         (traced) values, when a study varies them in one program; default the static ones.
         ``key_index``: ``(n_sensors,)`` int, the analysis key of each sensor (traced;
-        :func:`urbannav.sim.streams.analysis_key_index`); default the sensor's position."""
+        :func:`urbannav.sim.streams.analysis_key_index`); default the sensor's position.
+        ``gates``: ``(n_sensors,)`` the NIS thresholds of the gated sensors
+        (:func:`urbannav.sensors.suite.gate_threshold`, traced; read for the sensors with
+        ``FusedSensor.gated`` only): a measurement whose NIS exceeds it is not fused (the
+        update is computed and discarded: the state stays the prior, a clone is released as
+        after a fusion), for every estimator alike (its ``UpdateInfo.nis``)."""
+        if any(gated) and gates is None:
+            raise ValueError("a gated sensor needs the gates (n_sensors,) thresholds")
         if len(arrivals) != len(sensors):
             raise ValueError(f"expected {len(sensors)} arrivals, got {len(arrivals)}")
         if schedules is None:
@@ -228,7 +243,7 @@ def make_filter(
         fstate = est.predict(fstate, u, f_step, Q, keys[0])
         dtype = est.mean_std(fstate)[0].dtype
         nan = jnp.asarray(jnp.nan, dtype)
-        nis_all, gerr_all, gnorm_all = [], [], []
+        nis_all, gerr_all, gnorm_all, rej_all = [], [], [], []
         for i in range(len(sensors)):
             z, sigma, valid = arrivals[i][:3]
             # the measurement model's per-acquisition pytree (GNSS), () -> None for the rest
@@ -251,6 +266,7 @@ def make_filter(
                 slot=slot,
                 mm=models[i],
                 aux=aux,
+                gamma=gates[i] if gated[i] else None,  # the NIS threshold, traced
             ):
                 if slot is not None:  # a slot never filled (acquired before the start) is skipped
                     valid = jnp.logical_and(valid, est.occupied(fs)[slot])
@@ -258,6 +274,10 @@ def make_filter(
                     out, inf = est.update(fs, mm, z, sigma, valid, slot, kk)
                 else:
                     out, inf = est.update(fs, mm, z, sigma, valid, slot, kk, aux)
+                rejected = jnp.zeros((), bool)
+                if gamma is not None:  # static: the chi-square test of the NIS (issue 33)
+                    rejected = valid & ~(inf.nis <= gamma)
+                    out = jax.tree_util.tree_map(lambda a, b: jnp.where(rejected, b, a), out, fs)
                 if slot is not None:
                     out = est.release(out, slot)
                 gains = ()
@@ -267,16 +287,20 @@ def make_filter(
                     else:
                         ge, gn = est.gain_check(fs, mm, sigma, slot, inf, aux)
                     gains = (jnp.where(valid, ge, nan), jnp.where(valid, gn, nan))
-                return out, (inf.nis.astype(dtype), *gains)
+                flags = (rejected,) if gamma is not None else ()
+                return out, (inf.nis.astype(dtype), *gains, *flags)
 
             g_nan = jnp.full(g_shape, jnp.nan, dtype)
             skip = (nan, g_nan, g_nan) if record_gain else (nan,)
+            if gated[i]:  # static
+                skip = (*skip, jnp.zeros((), bool))
             due = sched.is_arrival(schedule, k)
             fstate, res = lax.cond(due, fuse, lambda fs, skip=skip: (fs, skip), fstate)
             nis_all.append(res[0])
             if record_gain:
                 gerr_all.append(res[1])
                 gnorm_all.append(res[2])
+            rej_all.append(res[-1] if gated[i] else jnp.zeros((), bool))
             if c > 0:
                 slot_a = offsets[i] + sched.slot_of(schedule, k, c)
                 fstate = lax.cond(
@@ -287,9 +311,11 @@ def make_filter(
                 )
         xm, sd = est.mean_std(fstate)
         nis_vec = jnp.stack(nis_all) if nis_all else jnp.zeros((0,), dtype)
+        rej = jnp.stack(rej_all) if any(gated) else None
         if record_gain and sensors:
-            return fstate, FilterInfo(xm, sd, nis_vec, jnp.stack(gerr_all), jnp.stack(gnorm_all))
-        return fstate, FilterInfo(xm, sd, nis_vec)
+            gerr, gnorm = jnp.stack(gerr_all), jnp.stack(gnorm_all)
+            return fstate, FilterInfo(xm, sd, nis_vec, gerr, gnorm, rejected=rej)
+        return fstate, FilterInfo(xm, sd, nis_vec, rejected=rej)
 
     def mean(fstate):
         return est.mean_std(fstate)[0]

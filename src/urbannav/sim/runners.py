@@ -11,6 +11,7 @@ the paper's tests 3, 5 and 6 share one program per filter column.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -30,8 +31,12 @@ def _instance_structure(inst) -> Any:
     model), for models that draw through :mod:`urbannav.sensors.acquisition` (no acquisition
     of their own) its noise tables, and what its model's ``structure(inst)`` takes out (the
     settings it reads from ``NoiseParams.options``; e.g. GNSS: the NLOS option, the coupling,
-    the mask and the sigma(el) parameters)."""
-    out = dataclasses.replace(inst, schedule=None, rate_hz=0.0, delay_s=0.0, availability=())
+    the mask and the sigma(el) parameters). Of its innovation gate only whether it has one
+    (the threshold is ``Arrays.gates``)."""
+    gate = 0.0 if math.isfinite(inst.gate_nis) else math.inf  # on / off
+    out = dataclasses.replace(
+        inst, schedule=None, rate_hz=0.0, delay_s=0.0, availability=(), gate_nis=gate
+    )
     if not smodels.own_acquisition(inst):
         out = dataclasses.replace(out, sigma_table=(), filter_sigma_table=())
     return types.model(inst.model).structure(out)
@@ -60,6 +65,8 @@ def structure_key(model: Model) -> tuple:
         # state dimension (14 with filter.wind = "estimate")
         model.air,
         int(model.arrays.P0.shape[0]),
+        # the true aircraft drawn per run (the 1-sigmas are traced)
+        model.arrays.dispersion is not None,
     )
 
 

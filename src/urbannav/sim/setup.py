@@ -24,16 +24,17 @@ from urbannav.config import Scenario
 from urbannav.errors import InputError
 from urbannav.gnss.site import site_for
 from urbannav.sensors.acquisition import never_available
+from urbannav.sensors.noise_params import noise_params
 from urbannav.sensors.schedule import Capacity, pad_capacity, without_delay
 from urbannav.sensors.schedule import as_array as sched_as_array
 from urbannav.sensors.schedule import capacity as sched_capacity
-from urbannav.sensors.suite import SensorConfig, needs_city, resolve_suite
-from urbannav.sensors.suite import build_suite as _build
+from urbannav.sensors.suite import build_suite, needs_city
 from urbannav.sim import streams
 from urbannav.sim.fusion import Filter, FusedSensor, make_filter
 from urbannav.sim.world import World, build_city, prepare
-from urbannav.states import N_STATES
+from urbannav.states import N_STATES, STATE_NAMES
 from urbannav.vehicle import guidance, integrate, linearise
+from urbannav.vehicle.dispersion import dispersion_arrays
 from urbannav.vehicle.dynamics import derivatives
 from urbannav.vehicle.params import aircraft
 from urbannav.wind import field as air_field
@@ -70,6 +71,12 @@ class Arrays(NamedTuple):
     #: (n_sensors,) int32 analysis-key index of each sensor (traced;
     #: :func:`urbannav.sim.streams.analysis_key_index`); None: the sensor's position
     sensor_keys: Any = None
+    #: (n_sensors,) the NIS thresholds of the innovation gates (traced; ``inf`` for a sensor
+    #: without one, :func:`urbannav.sensors.suite.gate_threshold`); None when no sensor has one
+    gates: Any = None
+    #: the true aircraft's per-run draws (:class:`urbannav.vehicle.dispersion.Dispersion`,
+    #: traced 1-sigmas) with ``[vehicle.dispersion]``; None: the nominal aircraft (the paper)
+    dispersion: Any = None
 
 
 class Model(NamedTuple):
@@ -97,16 +104,6 @@ def filter_mode(delay_compensation: bool | str) -> str:
     if delay_compensation == "naive":
         return "naive"
     return "clone" if delay_compensation else "acquisition"
-
-
-def build_suite(scenario: Scenario):
-    """Sensor instances of the scenario (Tables 1, 4-6), disabled ones dropped."""
-
-    configs = []
-    for name, s in scenario.sensors.items():
-        kw = s.model_dump(exclude_none=True)
-        configs.append(SensorConfig(name=name, **kw))
-    return _build(configs, scenario.montecarlo.dt_s)
 
 
 def build_guidance(scenario: Scenario, params, city: Any = None, route: Any = None):
@@ -156,7 +153,7 @@ def check_scenario(
     divides the steps; sensors bound to the city, e.g. range beacons on its antennas). Returns
     the world, whose ``scenario`` the caller goes on with. Raises :class:`InputError` naming the field."""
 
-    suite = build_suite(scenario)
+    suite = build_suite(scenario.sensors, scenario.montecarlo.dt_s)
     aircraft(scenario.vehicle.params, **scenario.vehicle.overrides)
     c = scenario.city
     if c.preset is not None:
@@ -184,7 +181,12 @@ def check_scenario(
             value=rec,
         )
     if needs_city(suite):  # e.g. range beacons on the city's antennas: bind them now
-        resolve_suite(suite, world.city, site_for(scenario, world.city))
+        build_suite(
+            scenario.sensors,
+            scenario.montecarlo.dt_s,
+            city=world.city,
+            site=site_for(scenario, world.city),
+        )
     return world
 
 
@@ -246,7 +248,9 @@ def build_model(
     plan = build_guidance(scenario, params, city, route) if plan is None else plan
     if pad:
         city = pad_to(city, pad)
-    suite = resolve_suite(build_suite(scenario), city, site_for(scenario, city))
+    suite = build_suite(
+        scenario.sensors, scenario.montecarlo.dt_s, city=city, site=site_for(scenario, city)
+    )
     mode = filter_mode(scenario.filter.delay_compensation)
     schedules = []
     fused = []
@@ -269,6 +273,7 @@ def build_model(
                 sch.delay_steps,
                 inst.meas_model(),
                 slots=cap.slots,
+                gated=math.isfinite(inst.gate_nis),
             )
         )
     x0 = np.asarray(scenario.vehicle.initial_state.as_list(scenario.guidance.alt_m), float)
@@ -322,10 +327,22 @@ def build_model(
         params=jax.tree_util.tree_map(cast, params),
         city=city,
         schedules=jnp.asarray(sched_as_array(schedules)),
-        noise=tuple((inst.params(dtype), inst.params(dtype, filter=True)) for inst in suite),
+        noise=tuple(
+            (noise_params(inst, dtype), noise_params(inst, dtype, filter=True)) for inst in suite
+        ),
         air=None if air is None else air[1],
         sensor_keys=jnp.asarray(
             streams.analysis_key_index([never_available(inst) for inst in suite]), jnp.int32
+        ),
+        gates=(
+            jnp.asarray([inst.gate_nis for inst in suite], dtype)
+            if any(math.isfinite(inst.gate_nis) for inst in suite)
+            else None
+        ),
+        dispersion=(
+            None
+            if (d := scenario.vehicle.dispersion) is None
+            else dispersion_arrays(d.relative, d.thrust, d.initial_state, STATE_NAMES, dtype)
         ),
     )
     return Model(
@@ -351,7 +368,7 @@ def study_capacity(scenarios) -> dict[str, Capacity]:
     out: dict[str, list[Capacity]] = {}
     for sc in scenarios:
         mode = filter_mode(sc.filter.delay_compensation)
-        for inst in build_suite(sc):
+        for inst in build_suite(sc.sensors, sc.montecarlo.dt_s):
             sch = without_delay(inst.schedule) if mode == "acquisition" else inst.schedule
             out.setdefault(inst.name, []).append(sched_capacity(sch, clone=mode == "clone"))
     return {name: pad_capacity(c) for name, c in out.items()}

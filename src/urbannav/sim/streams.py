@@ -7,6 +7,8 @@ Every random number of run ``i`` descends from its run key alone::
     filter           = fold_in(run_key, FILTER_DOMAIN)   process noise, perturbed observations
     truth            = fold_in(run_key, TRUTH_DOMAIN)    the truth's process noise (if any)
     air              = fold_in(run_key, AIR_DOMAIN)      Dryden turbulence (urbannav.wind.field)
+    dispersion       = fold_in(run_key, DISPERSION_DOMAIN)  the true aircraft's draws, once per
+                                                         run (urbannav.vehicle.dispersion)
     sensor(name)     = fold_in(fold_in(run_key, SENSOR_DOMAIN), name_hash(name))
                                                          (urbannav.sensors.noise)
     step key         = fold_in(stream, k)                k = the integer clock
@@ -42,6 +44,7 @@ from urbannav.wind.field import AIR_DOMAIN
 FILTER_DOMAIN = 0x5EED_F11
 INIT_DOMAIN = 0x5EED_1A1
 TRUTH_DOMAIN = 0x5EED_7A7
+DISPERSION_DOMAIN = 0x5EED_D15
 
 
 class RunStreams(NamedTuple):

@@ -32,7 +32,8 @@ from collections.abc import Sequence
 
 from urbannav.city.pad import city_shapes
 from urbannav.config import Scenario, scenario_from_dict, scenario_to_dict
-from urbannav.sim.setup import build_city, build_suite
+from urbannav.sensors.suite import build_suite
+from urbannav.sim.setup import build_city
 
 
 def share_suites(scenarios: Sequence[Scenario]) -> list[Scenario]:
@@ -72,7 +73,7 @@ def city_padding(study) -> dict[int, dict[str, list[int]]]:
     every point of the study)."""
     groups: dict[str, list[int]] = {}
     for pi, p in enumerate(study.points):
-        suite = build_suite(p.scenario)
+        suite = build_suite(p.scenario.sensors, p.scenario.montecarlo.dt_s)
         key = repr([(i.name, tuple(i.idx)) for i in suite])
         groups.setdefault(key, []).append(pi)
     pad: dict[int, dict[str, list[int]]] = {}

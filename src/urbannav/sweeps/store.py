@@ -32,10 +32,10 @@ from urbannav.precision import scenario_dtype
 from urbannav.results import metrics
 from urbannav.results.store import _json_attrs, provenance
 from urbannav.sensors import acquisition as sensor_models
+from urbannav.sensors.suite import build_suite
 from urbannav.sim import closed_loop
 from urbannav.sim.dataset import to_dataset
 from urbannav.sim.montecarlo import MICRO_BATCH, chunk_bounds
-from urbannav.sim.setup import build_suite
 from urbannav.states import STATE_NAMES
 from urbannav.sweeps.study import Study
 from urbannav.sweeps.tasks import RUN_FIELDS
@@ -59,6 +59,8 @@ POINT_FIELDS = {
     "wind_truth": ("time", "wind_axis"),
     "wind_estimate": ("time", "wind_axis_h"),
     "wind_std": ("time", "wind_axis_h"),
+    "gate_tested": ("time", "sensor"),
+    "gate_rejected": ("time", "sensor"),
 }
 WIND_AXIS = ["w_N", "w_E", "w_D"]
 WIND_AXIS_H = ["w_N", "w_E"]
@@ -82,7 +84,7 @@ def _dtype(study: Study, name: str) -> np.dtype:
     availability (what ``urbannav run`` always wrote)."""
     if not study.full:
         return np.dtype(np.int8) if name in _INT_FIELDS else np.dtype(np.float64)
-    if name in _INT_FIELDS or name == "nis_count":
+    if name in _INT_FIELDS or name in ("nis_count", "gate_tested", "gate_rejected"):
         return np.dtype(np.int32)
     if name == "available":
         return np.dtype(bool)
@@ -98,7 +100,8 @@ def _fill(dtype: np.dtype) -> Any:
 def point_fields(study: Study) -> tuple[str, ...]:
     """The :data:`POINT_FIELDS` a point study records (none for a sweep): availability and
     NIS of every sensor; the wind at the truth with a ``[wind]`` or ``filter.wind =
-    "estimate"``, its estimate and 1-sigma with the latter (as ``sim.closed_loop.Record``)."""
+    "estimate"``, its estimate and 1-sigma with the latter; the innovation gates' counts with
+    a gated sensor (as ``sim.closed_loop.Record``)."""
     if not study.full:
         return ()
     s = study.points[0].scenario
@@ -107,12 +110,23 @@ def point_fields(study: Study) -> tuple[str, ...]:
         out.append("wind_truth")
     if s.filter.wind == "estimate":
         out += ["wind_estimate", "wind_std"]
+    if any(
+        sec.gate_sigma is not None or sec.gate_probability is not None
+        for sec in s.sensors.values()
+        if sec.enabled
+    ):
+        out += ["gate_tested", "gate_rejected"]
     return tuple(out)
 
 
 def sensor_names(study: Study) -> list[str]:
     """The point study's sensors (the ``sensor`` dimension), in the scenario's order."""
-    return [inst.name for inst in build_suite(study.points[0].scenario)]
+    return [
+        inst.name
+        for inst in build_suite(
+            study.points[0].scenario.sensors, study.points[0].scenario.montecarlo.dt_s
+        )
+    ]
 
 
 def diag_fields(study: Study) -> tuple[str, ...]:
@@ -120,7 +134,7 @@ def diag_fields(study: Study) -> tuple[str, ...]:
     over every point, in order of appearance (a point without one keeps its fill, NaN)."""
     out: list[str] = []
     for p in study.points:
-        for inst in build_suite(p.scenario):
+        for inst in build_suite(p.scenario.sensors, p.scenario.montecarlo.dt_s):
             for n in sensor_models.diagnostic_names(inst):
                 if f"{inst.name}_{n}" not in out:
                     out.append(f"{inst.name}_{n}")

@@ -27,7 +27,16 @@ from urbannav.sim.setup import build_city, build_model
 #: Record fields a study keeps per run (the sensor-indexed ones differ between points).
 RUN_FIELDS = ("truth", "estimate", "std", "nees", "alt_class", "sl_class")
 #: What a point study (``urbannav run``) keeps besides (``sweeps.store.POINT_FIELDS``).
-POINT_FIELDS = ("available", "nis_sum", "nis_count", "wind_truth", "wind_estimate", "wind_std")
+POINT_FIELDS = (
+    "available",
+    "nis_sum",
+    "nis_count",
+    "wind_truth",
+    "wind_estimate",
+    "wind_std",
+    "gate_tested",
+    "gate_rejected",
+)
 
 
 def task_key(fingerprint: str, index: tuple[int, ...], start: int) -> str:

@@ -30,13 +30,16 @@ MODELS: dict[str, Any] = {
     "range": "urbannav.sensors.types.range:MODEL",
     "gnss": "urbannav.sensors.types.gnss:MODEL",
     "otdoa": "urbannav.sensors.types.lte_otdoa:MODEL",
+    "baro": "urbannav.sensors.types.baro:MODEL",
+    "magnetometer": "urbannav.sensors.types.magnetometer:MODEL",
 }
 
 
 class Resolved(NamedTuple):
     """What ``configure`` returns: measured ``states`` (names the components depend on),
-    ``idx`` (their indices in Eq. 1), ``m`` components, true and filter 1-sigma tables as
-    nested tuples ``(m, 3, 3)``, and the model's static ``extra`` parameters."""
+    ``idx`` (their indices in Eq. 1), ``m`` components, true and filter 1-sigma tables
+    ``(m, 3, 3)`` (arrays or nested tuples; the suite keeps them as nested tuples), and the
+    model's static ``extra`` parameters."""
 
     states: tuple[str, ...]
     idx: tuple[int, ...]

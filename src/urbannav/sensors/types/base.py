@@ -7,10 +7,11 @@ one line of :data:`urbannav.sensors.types.MODELS`; a catalogue type names it wit
 parameters; ``p`` a :class:`~urbannav.sensors.noise_params.NoiseParams` of arrays, possibly
 traced). Every method is pure; the run-time ones are jit/vmap-able.
 
-Required: ``configure``, ``meas_model``, ``sigma_valid`` (and ``SCHEMA``/``FIELDS`` when the
-model has scenario keys of its own). Optional hooks have the defaults of the paper's Eq. 4
-sensors: no city, the standard acquisition ``z = h(x_true) + sigma N(0, I)``, no traced
-options, no diagnostics, air-relative speeds.
+Required: ``configure`` and ``meas_model`` (and ``SCHEMA``/``FIELDS`` when the model has
+scenario keys of its own). Optional hooks have the defaults of the paper's Eq. 4 sensors: the
+sigma and availability of the instance's class table (Tables 4-6, :meth:`SensorModel.sigma_valid`),
+no city, the standard acquisition ``z = h(x_true) + sigma N(0, I)``, no traced options, no
+diagnostics, air-relative speeds.
 """
 
 from __future__ import annotations
@@ -18,7 +19,25 @@ from __future__ import annotations
 import abc
 from typing import Any, ClassVar
 
+import jax.numpy as jnp
+
 from urbannav.measurement import MeasModel
+
+
+def class_index(env):
+    """``(ALT - 1, SL - 1)`` of ``env`` (:class:`~urbannav.sensors.acquisition.Env`, Figs.
+    8-9) clipped to the ``(3, 3)`` tables: the row and column of Tables 2 and 4-6."""
+    a = jnp.clip(jnp.asarray(env.alt_class, jnp.int32), 1, 3) - 1
+    s = jnp.clip(jnp.asarray(env.sl_class, jnp.int32), 1, 3) - 1
+    return a, s
+
+
+def class_table(env, p):
+    """``(sigma (m,), valid ())`` of the class table: ``p.sigma_table[:, a, s]`` and
+    ``p.available[a, s]`` at ``(a, s) = class_index(env)`` (Tables 4-6; ``p`` a
+    :class:`~urbannav.sensors.noise_params.NoiseParams`)."""
+    a, s = class_index(env)
+    return p.sigma_table[:, a, s], p.available[a, s]
 
 
 class SensorModel(abc.ABC):
@@ -47,12 +66,14 @@ class SensorModel(abc.ABC):
     def meas_model(self, inst) -> MeasModel:
         """The measurement function: a linear selection ``idx`` or a nonlinear ``h(x, aux)``."""
 
-    @abc.abstractmethod
+    # ---- optional hooks (defaults: an Eq. 4 sensor) --------------------------------------
+
     def sigma_valid(self, inst, env, p, dtype):
         """``(sigma (m,), valid ())``: the 1-sigma and the availability at the true position
-        (``env``: :class:`~urbannav.sensors.acquisition.Env`) under the parameters ``p``."""
-
-    # ---- optional hooks (defaults: an Eq. 4 sensor) --------------------------------------
+        (``env``: :class:`~urbannav.sensors.acquisition.Env`) under the parameters ``p``.
+        Default: the class's column of the ``(m, 3, 3)`` table, ``sigma = p.sigma_table[:, a,
+        s]``, ``valid = p.available[a, s]`` with ``(a, s) = (ALT - 1, SL - 1)`` (Tables 4-6)."""
+        return class_table(env, p)
 
     def check(self, section) -> tuple[str, str] | None:
         """Schema-level rule on the scenario section: ``(key, message)`` of a violation, or
@@ -69,17 +90,44 @@ class SensorModel(abc.ABC):
         rather than Eq. 4 with the traced :class:`NoiseParams`."""
         return False
 
-    def measure(self, inst, x_true, env, key, k, dtype, params, filter_params):
+    def uses_prior(self, inst) -> bool:
+        """Static: the acquisition is aided by the navigation filter's latest estimate (a
+        receiver that predicts from its prior position which signals are blocked, e.g. GNSS's
+        3D-mapping-aided NLOS handling); :meth:`measure` is then given ``prior``."""
+        return False
+
+    def measure(self, inst, x_true, env, key, k, dtype, params, filter_params, prior=None):
         """The model's own acquisition at step ``k``: ``(z (m,), filter_sigma (m,), valid (),
         aux)`` (``aux``: a pytree stored with the measurement and given to ``h(x, aux)``;
         ``params.available`` must be honoured), or ``None`` for the standard path. Called
-        where :meth:`has_own_acquisition` is true."""
+        where :meth:`has_own_acquisition` is true. ``prior``: with :meth:`uses_prior`, the
+        filter's latest ``(mean (nx,), cov (nx, nx))`` (the previous step's estimate)."""
         return None
 
-    def measure_diagnostics(self, inst, x_true, env, key, k, dtype, params, filter_params):
+    def measure_diagnostics(
+        self, inst, x_true, env, key, k, dtype, params, filter_params, prior=None
+    ):
         """:meth:`measure` and :meth:`diagnostics` from one evaluation: ``((z, filter_sigma,
         valid, aux), diagnostics tuple)``, or ``None`` to compute them separately."""
         return None
+
+    # ---- error processes with memory (a drifting bias: the state lives in the engine's carry)
+
+    def init_state(self, inst, key, dtype, params) -> Any:
+        """Static choice and per-run draw: the error process's state at the start of a run (a
+        pytree of arrays of ``dtype``, e.g. a turn-on bias and a Gauss-Markov bias), or
+        ``None`` for a sensor whose errors are white (every paper sensor). ``key``: the run's
+        key of this sensor's state (:func:`urbannav.sensors.noise.state_key`)."""
+        return None
+
+    def advance_state(self, inst, state, key, period_s, dtype, params) -> Any:
+        """The state at this acquisition from the one at the previous acquisition,
+        ``period_s`` (traced) earlier; ``key``: this acquisition's key of the state."""
+        return state
+
+    def state_error(self, inst, state, x_true, env, dtype, params):
+        """``(m,)``: what the state adds to ``h(x_true)`` (before the white noise)."""
+        raise NotImplementedError
 
     def traced_options(self, inst, dtype, filter: bool = False) -> Any:
         """The model's settings read as traced engine inputs (``NoiseParams.options``, a

@@ -80,7 +80,9 @@ from urbannav.errors import InputError
 from urbannav.gnss import coupling as _coupling
 from urbannav.gnss.almanac import combine, constellation, read_almanac
 from urbannav.gnss.frames import Origin, gps_week_tow, utc_to_gps_seconds
+from urbannav.gnss.nlos_prediction import MITIGATION_MODES, mitigate
 from urbannav.gnss.orbits import OrbitSet, orbit_set, sat_local
+from urbannav.gnss.raim import raim_fde, raim_tables
 from urbannav.gnss.receiver import dop, geometry_matrix, reduced_range, sigma_el_m, wls_fix
 from urbannav.gnss.visibility import (
     Scene,
@@ -90,8 +92,7 @@ from urbannav.gnss.visibility import (
 )
 from urbannav.measurement import MeasModel
 from urbannav.sensors.types import Resolved, nested
-from urbannav.sensors.types.base import SensorModel
-from urbannav.sensors.types.table import class_index
+from urbannav.sensors.types.base import SensorModel, class_index
 from urbannav.states import STATE_INDEX
 
 #: the gnss sensor's scenario keys (``nlos`` and ``mask_deg`` are shared with LTE OTDOA)
@@ -128,12 +129,54 @@ SCHEMA: dict[str, tuple[Any, Any]] = {
         float | None,
         Field(None, ge=0.0, le=1.0e5, description="gnss: receiver clock bias 1-sigma (m), 100"),
     ),
+    "nlos_mitigation": (
+        Literal["none", "3dma-exclude", "3dma-weight"] | None,
+        Field(
+            None,
+            description='gnss: 3D-mapping-aided NLOS handling from the filter\'s prior, "none", '
+            '"3dma-exclude" (drop satellites predicted blocked) or "3dma-weight" (inflate '
+            "their sigma); unset: no prediction at all",
+        ),
+    ),
+    "raim": (
+        bool | None,
+        Field(
+            None,
+            description="gnss: RAIM fault detection and exclusion in the receiver's fix (loose); "
+            "a failed final test makes the fix invalid; unset: no RAIM at all",
+        ),
+    ),
+    "raim_p_fa": (
+        float | None,
+        Field(None, gt=0.0, lt=1.0, description="gnss: RAIM false-alarm probability, 1e-3"),
+    ),
+    "raim_p_md": (
+        float | None,
+        Field(None, gt=0.0, lt=1.0, description="gnss: RAIM missed detection (for the HPL), 1e-3"),
+    ),
+    "nlos_sigma_m": (
+        float | None,
+        Field(
+            None,
+            gt=0.0,
+            le=1.0e3,
+            allow_inf_nan=False,
+            description="gnss: 3dma-weight's added 1-sigma of a satellite predicted NLOS (m), 30",
+        ),
+    ),
 }
 FIELDS: tuple[str, ...] = tuple(SCHEMA)
 STATES = ("x_N", "x_E", "h")
 POS = tuple(STATE_INDEX[s] for s in STATES)
 NOISE_KEYS = ("pseudorange_a", "pseudorange_b")
 DIAGNOSTICS = ("sats_received", "sats_nlos", "hdop", "pdop", "fix")
+#: with an NLOS mitigation: of the received satellites, those the prediction took out
+#: (``3dma-exclude``) or down-weighted (``3dma-weight``) that were NLOS, and that were LOS
+MITIGATION_DIAGNOSTICS = ("mitigated_nlos", "mitigated_los")
+MITIGATIONS = MITIGATION_MODES
+#: with ``raim`` set: satellites the FDE excluded, the final test failed (1) and the
+#: horizontal protection level (m) of the latest fix (NaN in tight coupling)
+RAIM_DIAGNOSTICS = ("raim_excluded", "raim_flagged", "hpl_m")
 
 
 @dataclass(frozen=True)
@@ -170,6 +213,14 @@ class GnssParams:
     max_sats: int
     clock_sigma_m: float
     bound: Bound | None = None
+    #: ``None`` (no prediction: the program of a receiver without it), ``"none"``,
+    #: ``"3dma-exclude"``, ``"3dma-weight"`` (traced among the three)
+    nlos_mitigation: str | None = None
+    nlos_sigma_m: float = 30.0
+    #: ``None`` (no RAIM in the program), True / False (traced)
+    raim: bool | None = None
+    raim_p_fa: float = 1e-3
+    raim_p_md: float = 1e-3
 
 
 class GnssOptions(NamedTuple):
@@ -182,6 +233,11 @@ class GnssOptions(NamedTuple):
     a_m: Any  #: (), sigma(el) parameter a (m)
     b_m: Any  #: (), sigma(el) parameter b (m)
     clock_sigma_m: Any  #: (), receiver clock bias 1-sigma (m)
+    #: int32 (), 0 none, 1 3dma-exclude, 2 3dma-weight (``MITIGATIONS``)
+    mitigation: Any = None
+    nlos_sigma_m: Any = None  #: (), 3dma-weight's added 1-sigma (m)
+    raim: Any = None  #: bool (), RAIM FDE on
+    raim_tables: Any = None  #: :class:`urbannav.gnss.raim.RaimTables` (thresholds, p_bias)
 
 
 def traced_options(inst, dtype, filter: bool = False) -> GnssOptions:
@@ -196,14 +252,35 @@ def traced_options(inst, dtype, filter: bool = False) -> GnssOptions:
         a_m=jnp.asarray(a, dtype),
         b_m=jnp.asarray(b, dtype),
         clock_sigma_m=jnp.asarray(p.clock_sigma_m, dtype),
+        **(
+            {}
+            if p.nlos_mitigation is None
+            else {
+                "mitigation": jnp.asarray(MITIGATIONS.index(p.nlos_mitigation), jnp.int32),
+                "nlos_sigma_m": jnp.asarray(p.nlos_sigma_m, dtype),
+            }
+        ),
+        **(
+            {}
+            if p.raim is None
+            else {
+                "raim": jnp.asarray(bool(p.raim)),
+                "raim_tables": raim_tables(inst.m, p.raim_p_fa, p.raim_p_md, dtype),
+            }
+        ),
     )
 
 
 def structure(inst):
-    """The instance without its traced settings (what the compiled program depends on)."""
+    """The instance without its traced settings (what the compiled program depends on): of
+    the NLOS mitigation only whether the receiver predicts at all."""
+    mit = None if inst.extra.nlos_mitigation is None else "traced"
+    raim = None if inst.extra.raim is None else True
     extra = dataclasses.replace(inst.extra, nlos="", coupling="", mask_deg=0.0, a_m=0.0,
                                 b_m=0.0, filter_a_m=0.0, filter_b_m=0.0,
-                                clock_sigma_m=0.0)  # fmt: skip
+                                clock_sigma_m=0.0, nlos_mitigation=mit,
+                                nlos_sigma_m=0.0, raim=raim, raim_p_fa=0.0,
+                                raim_p_md=0.0)  # fmt: skip
     return dataclasses.replace(inst, extra=extra)
 
 
@@ -253,6 +330,11 @@ def configure(cfg, d, rate_hz: float, prefix: str) -> Resolved:
         filter_b_m=fb,
         max_sats=12 if cfg.max_sats is None else int(cfg.max_sats),
         clock_sigma_m=100.0 if cfg.clock_sigma_m is None else float(cfg.clock_sigma_m),
+        nlos_mitigation=cfg.nlos_mitigation,
+        nlos_sigma_m=30.0 if cfg.nlos_sigma_m is None else float(cfg.nlos_sigma_m),
+        raim=cfg.raim,
+        raim_p_fa=1e-3 if cfg.raim_p_fa is None else float(cfg.raim_p_fa),
+        raim_p_md=1e-3 if cfg.raim_p_md is None else float(cfg.raim_p_md),
     )
     ones = nested([np.ones((3, 3))] * rows(p.max_sats))
     return Resolved(STATES, POS, ones, ones, p)
@@ -330,10 +412,24 @@ def _on(params) -> Any:
     return jnp.any(params.available)
 
 
-def _acquire(inst, x_true, env, key, k, dtype, params, filter_params):
+def _mitigate(inst, sat, rec, nlos, sig_f, o: GnssOptions, prior, dtype):
+    """3D-mapping-aided NLOS handling of one acquisition from the filter's prior (``prior =
+    (mean, cov)``; its ``x_N, x_E, h`` block): :func:`urbannav.gnss.nlos_prediction.mitigate`
+    with the traced mode, ``nlos_sigma_m`` and mask -> ``(used, filter sigma, counts)``."""
+    mean, cov = prior
+    ip = jnp.asarray(POS)
+    mu = jnp.asarray(mean, dtype)[ip]
+    sig = jnp.asarray(cov, dtype)[ip][:, ip]
+    scene = _cast(inst.extra.bound.scene, dtype)
+    return mitigate(scene, sat, rec, nlos, sig_f, o.mitigation, o.nlos_sigma_m, o.mask_deg,
+                    mu, sig)  # fmt: skip
+
+
+def _acquire(inst, x_true, env, key, k, dtype, params, filter_params, prior=None):
     """The acquisition at step ``k`` and its diagnostics: ``((z (m,), filter sigma (m,) ones,
     valid (), aux), diagnostics tuple)``; nothing computed (placeholders, NaN diagnostics)
-    with the availability false in every class."""
+    with the availability false in every class. ``prior``: the filter's latest ``(mean,
+    cov)``, for the NLOS mitigation (:func:`_mitigate`)."""
     p: GnssParams = inst.extra
     o: GnssOptions = params.options
     fo: GnssOptions = filter_params.options
@@ -341,7 +437,7 @@ def _acquire(inst, x_true, env, key, k, dtype, params, filter_params):
 
     def real():
         sky = _sky(inst, x_true, k, dtype, o)
-        pos, sat, el, rec, _, excess = sky
+        pos, sat, el, rec, nlos, excess = sky
         k_clock, k_eps = jax.random.split(key)
         clock = o.clock_sigma_m * jax.random.normal(k_clock, (), dtype)
         sig = sigma_el_m(el, o.a_m, o.b_m, p.sigma_model).astype(dtype)
@@ -350,47 +446,71 @@ def _acquire(inst, x_true, env, key, k, dtype, params, filter_params):
         sig_f = sigma_el_m(el, fo.a_m, fo.b_m, p.sigma_model).astype(dtype)
         a, s = class_index(env)
         table_ok = params.available[a, s]
+        used, mitigated = rec, ()
+        if p.nlos_mitigation is not None:  # static: the receiver predicts from the prior
+            used, sig_f, mitigated = _mitigate(inst, sat, rec, nlos, sig_f, o, prior, dtype)
 
         def loose():
-            fix = wls_fix(sat, y, sig_f, rec, reduced=True)
-            return _coupling.loose_rows(fix, sat, m)
+            if p.raim is None:  # static: no RAIM in the program
+                fix = wls_fix(sat, y, sig_f, used, reduced=True)
+                return _coupling.loose_rows(fix, sat, m), ()
+            # RAIM FDE (urbannav.gnss.raim): with o.raim False nothing is excluded and the
+            # fix is the plain WLS one; a failed final test makes the fix invalid
+            res = raim_fde(sat, y, sig_f, used, o.raim_tables, reduced=True, enabled=o.raim)
+            rows = _coupling.loose_rows(res.fix, sat, m)
+            bad = o.raim & res.flagged
+            rows = (rows[0], rows[1], rows[2] & ~bad, rows[3])
+            stats = (jnp.sum(res.excluded).astype(dtype), res.flagged.astype(dtype),
+                     res.hpl_m.astype(dtype))  # fmt: skip
+            return rows, stats
 
         def tight():
-            return _coupling.tight_rows(sat, y, sig_f, rec, el, m)
+            rows = _coupling.tight_rows(sat, y, sig_f, used, el, m)
+            if p.raim is None:  # static
+                return rows, ()
+            return rows, tuple(jnp.asarray(jnp.nan, dtype) for _ in RAIM_DIAGNOSTICS)
 
-        z, ones, valid, aux = jax.lax.cond(o.tight, tight, loose)
+        (z, ones, valid, aux), raim_stats = jax.lax.cond(o.tight, tight, loose)
         out = (z.astype(dtype), ones.astype(dtype), valid & table_ok,
                aux._replace(sat_m=aux.sat_m.astype(dtype), L_inv=aux.L_inv.astype(dtype)))  # fmt: skip
-        return out, _diagnostics_of(sky, o, dtype)
+        return out, (*_diagnostics_of(sky, o, dtype), *mitigated, *raim_stats)
 
     def off():
         aux = _coupling.GnssAux(jnp.full((m, 3), 2.0e7, dtype), jnp.asarray(0, jnp.int32),
                                 jnp.zeros(m, bool), jnp.eye(m, dtype=dtype), o.tight)  # fmt: skip
         out = (jnp.zeros(m, dtype), jnp.ones(m, dtype), jnp.asarray(False), aux)
-        return out, _nan_diagnostics(dtype)
+        return out, _nan_diagnostics(dtype, len(diagnostic_names(inst)))
 
+    if p.nlos_mitigation is not None and prior is None:
+        raise ValueError(f"sensor {inst.name}: the NLOS mitigation needs the filter's prior")
     return jax.lax.cond(_on(params), real, off)
 
 
-def measure(inst, x_true, env, key, k, dtype, params, filter_params):
+def measure(inst, x_true, env, key, k, dtype, params, filter_params, prior=None):
     """The acquisition at step ``k``: ``(z (m,), filter sigma (m,) ones, valid (), aux)``."""
-    return _acquire(inst, x_true, env, key, k, dtype, params, filter_params)[0]
+    return _acquire(inst, x_true, env, key, k, dtype, params, filter_params, prior)[0]
 
 
-def measure_diagnostics(inst, x_true, env, key, k, dtype, params, filter_params):
+def measure_diagnostics(inst, x_true, env, key, k, dtype, params, filter_params, prior=None):
     """The acquisition at step ``k`` and its ``DIAGNOSTICS`` from the same visibility
     evaluation: ``((z, filter sigma, valid, aux), diagnostics tuple)`` (what the engine records
     on the grid: the latest acquisition's satellites and DOP)."""
-    return _acquire(inst, x_true, env, key, k, dtype, params, filter_params)
+    return _acquire(inst, x_true, env, key, k, dtype, params, filter_params, prior)
 
 
 def diagnostic_names(inst) -> tuple[str, ...]:
-    """The per-step diagnostics this sensor records (module doc)."""
-    return DIAGNOSTICS
+    """The per-step diagnostics this sensor records (module doc); with an NLOS mitigation
+    also ``MITIGATION_DIAGNOSTICS``."""
+    out = DIAGNOSTICS
+    if inst.extra.nlos_mitigation is not None:
+        out = out + MITIGATION_DIAGNOSTICS
+    if inst.extra.raim is not None:
+        out = out + RAIM_DIAGNOSTICS
+    return out
 
 
-def _nan_diagnostics(dtype):
-    return tuple(jnp.asarray(jnp.nan, dtype) for _ in DIAGNOSTICS)
+def _nan_diagnostics(dtype, n: int = len(DIAGNOSTICS)):
+    return tuple(jnp.asarray(jnp.nan, dtype) for _ in range(n))
 
 
 def _diagnostics_of(sky, o: GnssOptions, dtype):
@@ -411,16 +531,19 @@ def _diagnostics_of(sky, o: GnssOptions, dtype):
     )
 
 
-def diagnostics(inst, x_true, env, k, dtype, params=None):
+def diagnostics(inst, x_true, env, k, dtype, params):
     """``DIAGNOSTICS`` at the true state at step ``k`` (module doc), as a tuple; ``params``:
-    the traced true parameters (default the instance's)."""
-    params = inst.params(dtype) if params is None else params
+    the traced true parameters. Without an acquisition (and so without the filter's prior)
+    the mitigation's counts are NaN."""
     o: GnssOptions = params.options
+    n_extra = len(diagnostic_names(inst)) - len(DIAGNOSTICS)
 
     def real():
-        return _diagnostics_of(_sky(inst, x_true, k, dtype, o), o, dtype)
+        nan = _nan_diagnostics(dtype, n_extra)
+        return (*_diagnostics_of(_sky(inst, x_true, k, dtype, o), o, dtype), *nan)
 
-    return jax.lax.cond(_on(params), real, lambda: _nan_diagnostics(dtype))
+    n = len(diagnostic_names(inst))
+    return jax.lax.cond(_on(params), real, lambda: _nan_diagnostics(dtype, n))
 
 
 def inside(bound_scene: Scene, points) -> np.ndarray:
@@ -451,6 +574,11 @@ class GnssModel(SensorModel):
     def has_own_acquisition(self, inst) -> bool:
         """Always: the receiver's fix or pseudoranges (:func:`measure`)."""
         return True
+
+    def uses_prior(self, inst) -> bool:
+        """With ``nlos_mitigation`` set (any of its values, so that a study over them shares
+        one program): the filter's prior for the 3DMA prediction (:func:`_mitigate`)."""
+        return inst.extra.nlos_mitigation is not None
 
 
 MODEL = GnssModel()

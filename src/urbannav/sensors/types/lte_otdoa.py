@@ -41,7 +41,7 @@ from urbannav.gnss.visibility import scene_from_city
 from urbannav.measurement import MeasModel
 from urbannav.sensors.types import Resolved, nested
 from urbannav.sensors.types import table as _table
-from urbannav.sensors.types.base import SensorModel
+from urbannav.sensors.types.base import SensorModel, class_index, class_table
 from urbannav.sensors.types.gnss import POS, _cast, digest, inside
 from urbannav.sensors.types.range import _beacons, _schema_beacons
 
@@ -162,8 +162,8 @@ def meas_model(inst) -> MeasModel:
 def sigma_valid(inst, env, p, dtype):
     """Table: Table 6 by class; geometry: the whitened 1 and the class availability."""
     if inst.extra.noise_model != "geometry":
-        return _table.sigma_valid(inst, env, p, dtype)
-    a, s = _table.class_index(env)
+        return class_table(env, p)
+    a, s = class_index(env)
     return jnp.ones((inst.m,), dtype), p.available[a, s]
 
 
@@ -187,7 +187,7 @@ def _acquire(inst, x_true, env, key, k, dtype, params):
     sig_f = jnp.full(r.shape, p.filter_sigma_m, dtype)
     z, ones, valid, aux = _coupling.tight_measurement(towers, r, sig_f, link.received,
                                                       -link.range_m)  # fmt: skip
-    a, s = _table.class_index(env)
+    a, s = class_index(env)
     out = (z.astype(dtype), ones.astype(dtype), valid & params.available[a, s], aux)
     return out, link
 

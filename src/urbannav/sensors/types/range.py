@@ -28,7 +28,6 @@ from urbannav.errors import InputError
 from urbannav.measurement import MeasModel
 from urbannav.sensors.types import Resolved, nested
 from urbannav.sensors.types.base import SensorModel
-from urbannav.sensors.types.table import sigma_valid as table_sigma_valid
 from urbannav.states import STATE_INDEX
 
 
@@ -165,12 +164,9 @@ def meas_model(inst) -> MeasModel:
     return MeasModel(h=lambda x, aux=None: ranges(x, b))
 
 
-#: constant sigma per beacon (its class table), availability by class: the table model's rule
-sigma_valid = table_sigma_valid
-
-
 class RangeModel(SensorModel):
-    """Ranges to fixed beacons (nonlinear ``h``), the beacons optionally the city's masts."""
+    """Ranges to fixed beacons (nonlinear ``h``), the beacons optionally the city's masts;
+    a constant sigma per beacon by class (the base class's table lookup)."""
 
     SCHEMA = SCHEMA
     FIELDS = FIELDS
@@ -178,7 +174,6 @@ class RangeModel(SensorModel):
     configure = staticmethod(configure)
     resolve = staticmethod(resolve)
     meas_model = staticmethod(meas_model)
-    sigma_valid = staticmethod(sigma_valid)
 
 
 MODEL = RangeModel()

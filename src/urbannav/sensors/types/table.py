@@ -17,13 +17,12 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-import jax.numpy as jnp
 import numpy as np
 
 from urbannav.errors import InputError
 from urbannav.measurement import MeasModel
 from urbannav.sensors import catalogue
-from urbannav.sensors.types import Resolved, nested
+from urbannav.sensors.types import Resolved
 from urbannav.sensors.types.base import SensorModel
 
 ANGLE_UNITS = ("rad", "rad/s")
@@ -116,27 +115,14 @@ def configure(cfg, d, rate_hz: float, prefix: str) -> Resolved:
     return Resolved(
         d.states,
         d.idx,
-        nested([true[s] for s in d.states]),
-        nested([filt[s] for s in d.states]),
+        np.stack([true[s] for s in d.states]),
+        np.stack([filt[s] for s in d.states]),
     )
 
 
 def meas_model(inst) -> MeasModel:
     """The linear selection of Eq. 4."""
     return MeasModel(idx=tuple(inst.idx))
-
-
-def class_index(env):
-    """``(ALT - 1, SL - 1)`` clipped to the table."""
-    a = jnp.clip(jnp.asarray(env.alt_class, jnp.int32), 1, 3) - 1
-    s = jnp.clip(jnp.asarray(env.sl_class, jnp.int32), 1, 3) - 1
-    return a, s
-
-
-def sigma_valid(inst, env, p, dtype):
-    """``(sigma (m,), valid ())``: the class's row of the table and the availability mask."""
-    a, s = class_index(env)
-    return p.sigma_table[:, a, s], p.available[a, s]
 
 
 def ground_relative(inst) -> tuple[bool, ...]:
@@ -148,11 +134,11 @@ def ground_relative(inst) -> tuple[bool, ...]:
 
 
 class TableModel(SensorModel):
-    """Eq. 4: a selection of the measured states, sigma and availability by ALT/SL class."""
+    """Eq. 4: a selection of the measured states, sigma and availability by ALT/SL class
+    (the base class's :meth:`~SensorModel.sigma_valid`)."""
 
     configure = staticmethod(configure)
     meas_model = staticmethod(meas_model)
-    sigma_valid = staticmethod(sigma_valid)
     ground_relative = staticmethod(ground_relative)
 
 

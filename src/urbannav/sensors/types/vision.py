@@ -30,8 +30,7 @@ from urbannav.errors import InputError
 from urbannav.measurement import MeasModel
 from urbannav.sensors import catalogue
 from urbannav.sensors.types import Resolved, nested
-from urbannav.sensors.types.base import SensorModel
-from urbannav.sensors.types.table import class_index
+from urbannav.sensors.types.base import SensorModel, class_index
 
 #: the camera's scenario keys (Eqs. 5-6; catalogue defaults when omitted)
 SCHEMA: dict[str, tuple[Any, Any]] = {

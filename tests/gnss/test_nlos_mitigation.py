@@ -1,0 +1,167 @@
+"""3D-mapping-aided NLOS handling in the gnss receiver (issue 33, item 3:
+``[sensors.gnss] nlos_mitigation``), through the engine's acquisition path and the closed loop.
+
+Independent truth: at a prior with zero error and zero covariance the prediction is the truth's
+own visibility (the receiver's ``sats_nlos`` diagnostic, computed by the truth's ray tests), so
+``3dma-exclude`` takes out exactly the NLOS satellites and no LOS one; ``none`` is bit for bit
+the receiver without the key; in the closed loop on the canyon example with reflections the
+excluding receiver's horizontal RMS is within 20 % of a receiver that never receives an NLOS
+signal (``nlos = "exclude"``), and the unmitigated one's is not.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from urbannav.city import generate
+from urbannav.errors import InputError
+from urbannav.gnss.frames import DEFAULT_EPOCH, DEFAULT_ORIGIN
+from urbannav.gnss.site import Site
+from urbannav.sensors import acquisition as smodels
+from urbannav.sensors.suite import SensorConfig, build_suite
+
+ROOT = Path(__file__).resolve().parents[2]
+DT = 0.01
+
+
+def _inst(city, **kw):
+    cfg = SensorConfig(name="gnss", type="gnss", nlos="reflect", constellations=["gps", "galileo"],
+                       **kw)  # fmt: skip
+    return build_suite([cfg], DT, city=city, site=Site(DEFAULT_ORIGIN, DEFAULT_EPOCH, DT))["gnss"]
+
+
+def _acquire(inst, x, k, prior=None, seed=3):
+    env = smodels.make_env(3, 1)
+    key = jax.random.PRNGKey(seed)
+    out, diag = smodels.acquire_diagnostics(inst, x, env, key, k, jnp.float64, prior=prior)
+    names = smodels.diagnostic_names(inst)
+    return out, dict(zip(names, (float(v) for v in diag), strict=True))
+
+
+def _canyon_points():
+    """Low points in the high canyon's street at several steps (epochs)."""
+    return [(n, e, 12.0, k) for n in (-40.0, 0.0, 35.0) for e in (-3.0, 4.0) for k in (0, 90_000)]
+
+
+def test_zero_error_prior_excludes_exactly_the_nlos_satellites():
+    city = generate.preset("high-canyon")
+    excl = _inst(city, nlos_mitigation="3dma-exclude")
+    weight = _inst(city, nlos_mitigation="3dma-weight")
+    none = _inst(city, nlos_mitigation="none")
+    plain = _inst(city)
+    assert smodels.diagnostic_names(plain) == smodels.diagnostic_names(none)[:-2]
+    total_nlos = 0
+    for n, e, h, k in _canyon_points():
+        x = jnp.zeros(12).at[0].set(n).at[1].set(e).at[2].set(h).at[3].set(20.0)
+        prior = (x, jnp.zeros((12, 12)))
+        _, d = _acquire(excl, x, k, prior)
+        assert d["mitigated_nlos"] == d["sats_nlos"] and d["mitigated_los"] == 0.0, (n, e, k, d)
+        total_nlos += d["sats_nlos"]
+        _, dw = _acquire(weight, x, k, prior)
+        assert dw["mitigated_nlos"] == d["sats_nlos"] and dw["mitigated_los"] == 0.0
+        # "none" predicts nothing away: the same measurement as the receiver without the key
+        out_n, dn = _acquire(none, x, k, prior)
+        out_p, dp = _acquire(plain, x, k)
+        assert dn["mitigated_nlos"] == 0.0 and dn["mitigated_los"] == 0.0
+        for a, b in zip(jax.tree_util.tree_leaves(out_n), jax.tree_util.tree_leaves(out_p),
+                        strict=True):  # fmt: skip
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+        # weighting inflates the reported covariance of the fix (loose: R = L L^T)
+        if d["sats_nlos"] > 0 and d["fix"] == 1.0:
+            Lw = np.linalg.inv(np.asarray(_acquire(weight, x, k, prior)[0][3].L_inv))[:3, :3]
+            Ln = np.linalg.inv(np.asarray(out_n[3].L_inv))[:3, :3]
+            assert np.trace(Lw @ Lw.T) > np.trace(Ln @ Ln.T)
+    assert total_nlos >= 3  # the canyon does reflect signals at these points
+
+
+def test_bad_mitigation_settings_name_the_field():
+    from urbannav.config import scenario_from_dict
+    from urbannav.config.toml_text import read_toml
+
+    data = read_toml(ROOT / "scenarios" / "examples" / "gnss_canyon.toml")
+    for key, value in (("nlos_mitigation", "shadow"), ("nlos_sigma_m", -1.0)):
+        d = {
+            **data,
+            "sensors": {**data["sensors"], "gnss": {**data["sensors"]["gnss"], key: value}},
+        }
+        with pytest.raises(InputError) as e:
+            scenario_from_dict(d)
+        assert f"sensors.gnss.{key}" in str(e.value.field), e.value
+    with pytest.raises(InputError) as e:  # only a gnss receiver takes it
+        build_suite([SensorConfig(name="gps", type="gps", nlos_mitigation="none")], DT)
+    assert e.value.field == "sensors.gps.nlos_mitigation"
+
+
+def test_exclusion_in_the_closed_loop_shares_one_program(runners):
+    """Canyon example with reflections, 8 runs of 10 s: horizontal RMS over t >= 3 s of the
+    excluding receiver within 20 % of a receiver that never receives NLOS signals, the
+    unmitigated one above; all three (and 3dma-weight) are one compiled structure."""
+    from urbannav.config import load_scenario
+    from urbannav.sim.runners import structure_key
+    from urbannav.sim.setup import build_model
+    from urbannav.sweeps.point import run_study
+
+    path = ROOT / "scenarios" / "examples" / "gnss_canyon.toml"
+    base = ["montecarlo.duration_s=10", "montecarlo.runs=8", "output.record_every_steps=10"]
+    cases = {
+        "los_only": ["sensors.gnss.nlos=exclude", "sensors.gnss.nlos_mitigation=none"],
+        "reflect": ["sensors.gnss.nlos_mitigation=none"],
+        "3dma": ["sensors.gnss.nlos_mitigation=3dma-exclude"],
+    }
+    sc = {k: load_scenario(path, [*base, *v]) for k, v in cases.items()}
+    weight = load_scenario(path, [*base, "sensors.gnss.nlos_mitigation=3dma-weight"])
+    keys = {structure_key(build_model(s)) for s in (*sc.values(), weight)}
+    assert len(keys) == 1
+    assert structure_key(build_model(load_scenario(path, base))) not in keys  # unset: another
+    rms = {}
+    for name, s in sc.items():
+        ds = run_study(s, cache=runners)
+        e = ds.estimate.values - ds.truth.values
+        late = ds.time.values >= 3.0
+        rms[name] = float(np.sqrt(np.mean(e[:, late, 0] ** 2 + e[:, late, 1] ** 2)))
+        if name == "3dma":
+            assert np.nanmean(ds.gnss_mitigated_nlos.values) > 1.0  # it did take some out
+    assert rms["3dma"] < 1.2 * rms["los_only"], rms
+    assert rms["reflect"] > 1.2 * rms["los_only"], rms
+
+
+def test_receiver_raim_is_wired_into_the_fix():
+    """``raim = true`` in the receiver (issue 33, item 2; the FDE's statistics are tested in
+    ``test_raim.py``): at 12 canyon points and epochs with reflections, 16 draws each, the FDE
+    excludes satellites somewhere, a fix whose final test fails is not valid, and ``raim =
+    false`` is the receiver without the key bit for bit (one program for both values)."""
+    city = generate.preset("high-canyon")
+    on, off, plain = (_inst(city, raim=True), _inst(city, raim=False), _inst(city))
+    names = smodels.diagnostic_names(on)
+    assert names[-3:] == ("raim_excluded", "raim_flagged", "hpl_m")
+    env = smodels.make_env(3, 1)
+
+    def program(inst):
+        def one(x, k, key):
+            (z, _, valid, aux), diag = smodels.acquire_diagnostics(
+                inst, x, env, key, k, jnp.float64
+            )
+            return z, valid, jnp.stack(diag)
+
+        return jax.jit(jax.vmap(one, in_axes=(None, None, 0)))
+
+    f_on, f_off, f_plain = program(on), program(off), program(plain)
+    excluded = 0.0
+    for n, e, h, k in _canyon_points():
+        x = jnp.zeros(12).at[0].set(n).at[1].set(e).at[2].set(h).at[3].set(20.0)
+        keys = jax.random.split(jax.random.PRNGKey(k + 1), 16)
+        z_on, v_on, d_on = (np.asarray(a) for a in f_on(x, jnp.int32(k), keys))
+        z_off, v_off, d_off = (np.asarray(a) for a in f_off(x, jnp.int32(k), keys))
+        z_pl, v_pl, _ = (np.asarray(a) for a in f_plain(x, jnp.int32(k), keys))
+        np.testing.assert_array_equal(z_off, z_pl)  # raim = false: the plain receiver
+        np.testing.assert_array_equal(v_off, v_pl)
+        assert np.all(d_off[:, names.index("raim_excluded")] == 0)
+        flagged = d_on[:, names.index("raim_flagged")] == 1.0
+        assert not np.any(v_on & flagged)  # a failed final test: no fix
+        excluded += d_on[:, names.index("raim_excluded")].sum()
+    assert excluded > 0
