@@ -142,9 +142,11 @@ def test_receiver_raim_is_wired_into_the_fix():
     env = smodels.make_env(3, 1)
 
     def program(inst):
+        prior = (lambda x: (x, jnp.zeros((12, 12)))) if smodels.uses_prior(inst) else None
+
         def one(x, k, key):
             (z, _, valid, aux), diag = smodels.acquire_diagnostics(
-                inst, x, env, key, k, jnp.float64
+                inst, x, env, key, k, jnp.float64, prior=None if prior is None else prior(x)
             )
             return z, valid, jnp.stack(diag)
 
@@ -165,3 +167,49 @@ def test_receiver_raim_is_wired_into_the_fix():
         assert not np.any(v_on & flagged)  # a failed final test: no fix
         excluded += d_on[:, names.index("raim_excluded")].sum()
     assert excluded > 0
+
+
+def test_tight_raim_gates_the_reflected_satellites_at_an_exact_prior():
+    """Tight coupling with ``raim = true``: each single difference is tested against the
+    filter's prior (here exact: the true position, zero covariance, so ``S = R``); at 12 canyon
+    points and epochs with reflections, 16 draws each, some satellites are gated out and never
+    more than the NLOS ones plus a rare false alarm (a LOS row is rejected at the gate's
+    false-alarm rate, 1e-3; measured: 8 gated of 304 NLOS: this canyon's excess paths, median
+    6.6 m, are mostly inside a 3.3-sigma gate of the differences' 6 m), and
+    ``raim = false`` is the plain tight receiver (to 1e-12 in float64: another compiled
+    program, whose fusions move the last bits)."""
+    city = generate.preset("high-canyon")
+    on = _inst(city, coupling="tight", raim=True, raim_p_fa=1e-3)
+    off = _inst(city, coupling="tight", raim=False)
+    plain = _inst(city, coupling="tight")
+    names = smodels.diagnostic_names(on)
+    env = smodels.make_env(3, 1)
+
+    def program(inst):
+        def one(x, k, key):
+            pr = (x, jnp.zeros((12, 12))) if smodels.uses_prior(inst) else None
+            (z, _, valid, aux), diag = smodels.acquire_diagnostics(
+                inst, x, env, key, k, jnp.float64, prior=pr
+            )
+            return z, aux.rows, jnp.stack(diag)
+
+        return jax.jit(jax.vmap(one, in_axes=(None, None, 0)))
+
+    f_on, f_off, f_plain = program(on), program(off), program(plain)
+    gated = nlos = 0.0
+    for n, e, h, k in _canyon_points():
+        x = jnp.zeros(12).at[0].set(n).at[1].set(e).at[2].set(h).at[3].set(20.0)
+        keys = jax.random.split(jax.random.PRNGKey(k + 2), 16)
+        z_off, r_off, d_off = (np.asarray(a) for a in f_off(x, jnp.int32(k), keys))
+        z_pl, r_pl, _ = (np.asarray(a) for a in f_plain(x, jnp.int32(k), keys))
+        # another compiled program (the gates' unused arithmetic): the same to the last bits
+        np.testing.assert_allclose(z_off, z_pl, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(r_off, r_pl)
+        _, _, d_on = (np.asarray(a) for a in f_on(x, jnp.int32(k), keys))
+        gated += d_on[:, names.index("raim_excluded")].sum()
+        nlos += d_on[:, names.index("sats_nlos")].sum()
+        # never more gated than there are NLOS satellites plus a rare false alarm
+        assert np.all(
+            d_on[:, names.index("raim_excluded")] <= d_on[:, names.index("sats_nlos")] + 1
+        )
+    assert nlos > 0 and gated > 0, (gated, nlos)

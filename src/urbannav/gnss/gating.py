@@ -30,6 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from urbannav.errors import InputError
+from urbannav.gnss.receiver import reduced_range
 
 
 def gate_threshold(*, gate_sigma: float | None = None, p_fa: float | None = None) -> float:
@@ -93,3 +94,23 @@ def gate_whitened(nu_w, S_w, L_inv, rows, gamma) -> SdGate:
     covariance ``S_w = L^-1 S L^-T`` (the filters' form), mapped back with ``L = (L^-1)^-1``."""
     L = jnp.linalg.inv(L_inv)
     return gate_single_differences(L @ nu_w, L @ S_w @ L.T, rows, gamma)
+
+
+def gate_at_prior(sat, rho, sigma_m, received, el_rad, mu, cov, gamma) -> SdGate:
+    """:func:`gate_single_differences` of one acquisition's reduced pseudoranges ``rho (ns,)``
+    against a prior position ``N(mu (3,), cov (3, 3))``: the reference ``r`` is the highest
+    ``received`` satellite (as :func:`urbannav.gnss.coupling.tight_measurement`), ``nu_i =
+    (rho_i - rho_r) - (d_i(mu) - d_r(mu))`` with the reduced ranges ``d`` of
+    :func:`urbannav.gnss.receiver.reduced_range`, ``S = H cov H^T + R`` with ``H_i = -(e_i -
+    e_r)`` (``e`` the unit line-of-sight vectors at ``mu``) and ``R`` of :func:`sd_covariance`.
+    The reference itself is never rejected."""
+    ns = received.shape[0]
+    ref = jnp.argmax(jnp.where(received, el_rad, -jnp.inf))
+    rows = received & (jnp.arange(ns) != ref)
+    d = reduced_range(sat, mu)
+    nu = (rho - rho[ref]) - (d - d[ref])
+    los = sat - mu[None, :]
+    e = los / jnp.linalg.norm(los, axis=-1, keepdims=True)
+    H = -(e - e[ref][None, :])
+    S = H @ cov @ H.T + sd_covariance(sigma_m, rows, ref)
+    return gate_single_differences(nu, S, rows, gamma)

@@ -80,6 +80,8 @@ from urbannav.errors import InputError
 from urbannav.gnss import coupling as _coupling
 from urbannav.gnss.almanac import combine, constellation, read_almanac
 from urbannav.gnss.frames import Origin, gps_week_tow, utc_to_gps_seconds
+from urbannav.gnss.gating import gate_at_prior
+from urbannav.gnss.gating import gate_threshold as sd_gate_threshold
 from urbannav.gnss.nlos_prediction import MITIGATION_MODES, mitigate
 from urbannav.gnss.orbits import OrbitSet, orbit_set, sat_local
 from urbannav.gnss.raim import raim_fde, raim_tables
@@ -96,7 +98,7 @@ from urbannav.sensors.types.base import SensorModel, class_index
 from urbannav.states import STATE_INDEX
 
 #: the gnss sensor's scenario keys (``nlos`` and ``mask_deg`` are shared with LTE OTDOA)
-SCHEMA: dict[str, tuple[Any, Any]] = {
+SCHEMA: dict[str, tuple[Any, Any]] = {  # fmt: skip
     "constellations": (
         list[Literal["gps", "galileo"]] | None,
         Field(None, min_length=1, description='gnss: satellites, ["gps"], ["galileo"] or both'),
@@ -133,27 +135,20 @@ SCHEMA: dict[str, tuple[Any, Any]] = {
         Literal["none", "3dma-exclude", "3dma-weight"] | None,
         Field(
             None,
-            description='gnss: 3D-mapping-aided NLOS handling from the filter\'s prior, "none", '
-            '"3dma-exclude" (drop satellites predicted blocked) or "3dma-weight" (inflate '
-            "their sigma); unset: no prediction at all",
+            description='gnss: 3DMA NLOS handling from the filter\'s prior: "none", '
+            '"3dma-exclude" or "3dma-weight"; unset: no prediction',
         ),
     ),
     "raim": (
         bool | None,
         Field(
             None,
-            description="gnss: RAIM fault detection and exclusion in the receiver's fix (loose); "
-            "a failed final test makes the fix invalid; unset: no RAIM at all",
+            description="gnss: RAIM FDE in the fix (loose), per-satellite gates "
+            "(tight); unset: none",
         ),
     ),
-    "raim_p_fa": (
-        float | None,
-        Field(None, gt=0.0, lt=1.0, description="gnss: RAIM false-alarm probability, 1e-3"),
-    ),
-    "raim_p_md": (
-        float | None,
-        Field(None, gt=0.0, lt=1.0, description="gnss: RAIM missed detection (for the HPL), 1e-3"),
-    ),
+    "raim_p_fa": (float | None, Field(None, gt=0.0, lt=1.0, description="gnss: RAIM p_fa, 1e-3")),
+    "raim_p_md": (float | None, Field(None, gt=0.0, lt=1.0, description="gnss: HPL p_md, 1e-3")),
     "nlos_sigma_m": (
         float | None,
         Field(
@@ -161,7 +156,7 @@ SCHEMA: dict[str, tuple[Any, Any]] = {
             gt=0.0,
             le=1.0e3,
             allow_inf_nan=False,
-            description="gnss: 3dma-weight's added 1-sigma of a satellite predicted NLOS (m), 30",
+            description="gnss: 3dma-weight's added NLOS 1-sigma (m), 30",
         ),
     ),
 }
@@ -238,6 +233,8 @@ class GnssOptions(NamedTuple):
     nlos_sigma_m: Any = None  #: (), 3dma-weight's added 1-sigma (m)
     raim: Any = None  #: bool (), RAIM FDE on
     raim_tables: Any = None  #: :class:`urbannav.gnss.raim.RaimTables` (thresholds, p_bias)
+    #: (), tight coupling's per-satellite gate on ``nu_i^2 / S_ii``: ``chi2.isf(raim_p_fa, 1)``
+    raim_row_gate: Any = None
 
 
 def traced_options(inst, dtype, filter: bool = False) -> GnssOptions:
@@ -266,6 +263,7 @@ def traced_options(inst, dtype, filter: bool = False) -> GnssOptions:
             else {
                 "raim": jnp.asarray(bool(p.raim)),
                 "raim_tables": raim_tables(inst.m, p.raim_p_fa, p.raim_p_md, dtype),
+                "raim_row_gate": jnp.asarray(sd_gate_threshold(p_fa=p.raim_p_fa), dtype),
             }
         ),
     )
@@ -425,6 +423,18 @@ def _mitigate(inst, sat, rec, nlos, sig_f, o: GnssOptions, prior, dtype):
                     mu, sig)  # fmt: skip
 
 
+def _gate_rows(sat, y, sig_f, used, el, prior, o: GnssOptions, dtype):
+    """Tight coupling's integrity check (``raim = true``): the satellites kept after the
+    per-satellite gates of the single differences against the filter's prior position
+    (:func:`urbannav.gnss.gating.gate_at_prior`), where ``o.raim``."""
+    mean, cov = prior
+    ip = jnp.asarray(POS)
+    mu = jnp.asarray(mean, dtype)[ip]
+    sig = jnp.asarray(cov, dtype)[ip][:, ip]
+    g = gate_at_prior(sat, y, sig_f, used, el, mu, sig, o.raim_row_gate)
+    return jnp.where(o.raim, used & ~g.rejected, used)
+
+
 def _acquire(inst, x_true, env, key, k, dtype, params, filter_params, prior=None):
     """The acquisition at step ``k`` and its diagnostics: ``((z (m,), filter sigma (m,) ones,
     valid (), aux), diagnostics tuple)``; nothing computed (placeholders, NaN diagnostics)
@@ -465,10 +475,13 @@ def _acquire(inst, x_true, env, key, k, dtype, params, filter_params, prior=None
             return rows, stats
 
         def tight():
-            rows = _coupling.tight_rows(sat, y, sig_f, used, el, m)
             if p.raim is None:  # static
-                return rows, ()
-            return rows, tuple(jnp.asarray(jnp.nan, dtype) for _ in RAIM_DIAGNOSTICS)
+                return _coupling.tight_rows(sat, y, sig_f, used, el, m), ()
+            # per-satellite gates of the single differences against the filter's prior
+            kept = _gate_rows(sat, y, sig_f, used, el, prior, o, dtype)
+            nan = jnp.asarray(jnp.nan, dtype)
+            n_gated = jnp.sum(used & ~kept).astype(dtype)
+            return _coupling.tight_rows(sat, y, sig_f, kept, el, m), (n_gated, nan, nan)
 
         (z, ones, valid, aux), raim_stats = jax.lax.cond(o.tight, tight, loose)
         out = (z.astype(dtype), ones.astype(dtype), valid & table_ok,
@@ -481,8 +494,8 @@ def _acquire(inst, x_true, env, key, k, dtype, params, filter_params, prior=None
         out = (jnp.zeros(m, dtype), jnp.ones(m, dtype), jnp.asarray(False), aux)
         return out, _nan_diagnostics(dtype, len(diagnostic_names(inst)))
 
-    if p.nlos_mitigation is not None and prior is None:
-        raise ValueError(f"sensor {inst.name}: the NLOS mitigation needs the filter's prior")
+    if (p.nlos_mitigation is not None or p.raim is not None) and prior is None:
+        raise ValueError(f"sensor {inst.name}: the NLOS mitigation and RAIM need the prior")
     return jax.lax.cond(_on(params), real, off)
 
 
@@ -577,8 +590,9 @@ class GnssModel(SensorModel):
 
     def uses_prior(self, inst) -> bool:
         """With ``nlos_mitigation`` set (any of its values, so that a study over them shares
-        one program): the filter's prior for the 3DMA prediction (:func:`_mitigate`)."""
-        return inst.extra.nlos_mitigation is not None
+        one program): the filter's prior for the 3DMA prediction (:func:`_mitigate`); with
+        ``raim`` set: for tight coupling's per-satellite gates (:func:`_gate_rows`)."""
+        return inst.extra.nlos_mitigation is not None or inst.extra.raim is not None
 
 
 MODEL = GnssModel()
