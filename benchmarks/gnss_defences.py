@@ -1,7 +1,7 @@
 """What each GNSS defence costs a closed loop (issue 33, "speed"): the canyon example with
 reflections (``scenarios/examples/gnss_canyon.toml``, loose coupling, EKF) without defences,
 with an innovation gate on the receiver, with 3D-mapping-aided NLOS exclusion, with RAIM FDE,
-and with both, same runs.
+with both, and with shadow matching fused with the fix, same runs.
 
 Prints per variant the first call (trace, compile, run) and the warm execution of one chunk of
 runs (median of ``--repeats``, variants interleaved so that a shared machine's load hits all
@@ -10,6 +10,7 @@ options within one defence are traced (a study over ``nlos_mitigation`` values o
 compiles once); each defence switched on is another structure, compiled once.
 
     python benchmarks/gnss_defences.py [--runs 8] [--repeats 3] [--duration 10]
+        [--variants shadow_matching,raim]  (only those, with the undefended reference)
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ VARIANTS = {
     "raim": {"sensors.gnss.raim": True},
     "3dma-exclude + raim": {"sensors.gnss.nlos_mitigation": "3dma-exclude",
                             "sensors.gnss.raim": True},
+    "shadow_matching": {"sensors.gnss.shadow_matching": True},
 }  # fmt: skip
 
 
@@ -36,7 +38,12 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=8)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--variants", default="", help='comma-separated names (and "no defence")')
     args = ap.parse_args()
+    if args.variants:
+        pick = {"no defence", *(v.strip() for v in args.variants.split(","))}
+        for name in [n for n in VARIANTS if n not in pick]:
+            del VARIANTS[name]
     import jax
 
     from urbannav.config import apply_overrides, read_toml, scenario_from_dict

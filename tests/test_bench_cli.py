@@ -46,6 +46,9 @@ def test_bench_json_has_every_figure(bench):
         assert isinstance(bench[k], str) and bench[k], k
     for k in ("ours_enkf_particle_steps_per_s", "ours_ekf_run_steps_per_s"):
         assert _positive(bench[k]), (k, bench.get(k))
+    assert _positive(bench["ours_ins_run_steps_per_s"])
+    ratio = bench["ours_ins_run_steps_per_s"] / bench["ours_ekf_run_steps_per_s"]
+    assert bench["ratio_ins_ekf"] == pytest.approx(ratio, rel=1e-12)
     peer_keys = (
         "filterpy_particle_steps_per_s",
         "stonesoup_particle_steps_per_s",
@@ -60,7 +63,7 @@ def test_bench_json_has_every_figure(bench):
         assert not any(k in bench for k in peer_keys)
 
 
-@pytest.mark.parametrize("kind", ["enkf", "ekf"])
+@pytest.mark.parametrize("kind", ["enkf", "ekf", "ins"])
 def test_bench_json_follows_the_sizes_asked_for(bench, kind):
     b = bench[kind]
     assert b["steps"] == STEPS and b["dtype"] == "float32"
@@ -73,7 +76,7 @@ def test_bench_json_follows_the_sizes_asked_for(bench, kind):
     assert b["run_steps_per_s"] == pytest.approx(rs, rel=1e-9)
     per = PARTICLES if kind == "enkf" else 1
     assert b["particle_steps_per_s"] == pytest.approx(rs * per, rel=1e-9)
-    key = "ours_enkf_particle_steps_per_s" if kind == "enkf" else "ours_ekf_run_steps_per_s"
+    key = "ours_enkf_particle_steps_per_s" if kind == "enkf" else f"ours_{kind}_run_steps_per_s"
     assert bench[key] == b["particle_steps_per_s" if kind == "enkf" else "run_steps_per_s"]
 
 

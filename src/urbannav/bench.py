@@ -41,6 +41,11 @@ from urbannav.vehicle import guidance, integrate
 from urbannav.vehicle.dynamics import derivatives, derivatives_numpy
 from urbannav.vehicle.params import aircraft
 
+#: test 1 with the INS: an IMU (the catalogue's default part, every step) as its process input,
+#: in place of the AHRS (a strapdown INS is its own attitude reference; fusing an AHRS as well
+#: adds six scalar updates per step: measured x0.5 of the EKF's run-steps/s, docs/ins.md)
+INS_SETS = ("sensors.imu6.type=inertial", "sensors.ahrs.enabled=false")
+
 
 def _scenario(sets: list[str]) -> Scenario:
     return load_scenario(scenario_dir() / "test1.toml", sets)
@@ -269,10 +274,18 @@ def run_bench(
     }
     enkf = bench_ours("enkf", runs=enkf_runs, particles=particles, steps=steps, reps=reps)
     ekf = bench_ours("ekf", runs=ekf_runs, particles=particles, steps=steps, reps=reps)
+    # the strapdown INS (issue 32) on the same flight, its IMU (100 Hz) in place of the AHRS:
+    # propagated by the IMU, no aircraft model and no Jacobian of it
+    ins = bench_ours(
+        "ins", runs=ekf_runs, particles=particles, steps=steps, reps=reps, extra=INS_SETS
+    )
     out["enkf"] = enkf
     out["ekf"] = ekf
+    out["ins"] = ins
     out["ours_enkf_particle_steps_per_s"] = enkf["particle_steps_per_s"]
     out["ours_ekf_run_steps_per_s"] = ekf["run_steps_per_s"]
+    out["ours_ins_run_steps_per_s"] = ins["run_steps_per_s"]
+    out["ratio_ins_ekf"] = ins["run_steps_per_s"] / ekf["run_steps_per_s"]
     if turbulence:
         out.update(bench_turbulence(runs=ekf_runs, steps=steps, reps=reps))
     if peers:

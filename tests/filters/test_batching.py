@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from filters_testkit import Q_CV
 
-from urbannav.filters import enkf, gaussian
+from urbannav.filters import enkf, gaussian, registry
 from urbannav.filters.registry import ESTIMATORS
 from urbannav.sim.fusion import FusedSensor, make_filter
 
@@ -61,7 +61,9 @@ def _synthetic_run(filt, key, n_steps, step_fn=_nonlinear_step):
     return fs, out
 
 
-@pytest.mark.parametrize("kind", sorted(ESTIMATORS))
+@pytest.mark.parametrize(
+    "kind", [k for k in sorted(ESTIMATORS) if not registry.build(k).process_input]
+)
 def test_jit_vmap_over_100_runs_equals_loop_of_single_runs(kind):
     # every registered estimator; each takes its own keys (the ENKF's here) and ignores others'
     opts = {"particles": 64, "enkf_variant": "exact-r"}

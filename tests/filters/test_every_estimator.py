@@ -1,7 +1,8 @@
 """The estimator interface (:mod:`urbannav.filters.interface`) on EVERY registered estimator.
 
 The kinds are read from the registry at collection time, so an estimator is tested here by
-being registered. The truth is derived in the test, in NumPy, from first principles: the
+being registered (one that is propagated by an IMU instead of a process model, ``process_input``,
+by tests/ins/test_every_process_input_estimator.py). The truth is derived in the test, in NumPy, from first principles: the
 closed-form Kalman filter of the linear-Gaussian constant-velocity model of ``filters_testkit``
 (``x_{k+1} = A x_k + B u_k + w``, ``w ~ N(0, Q)``; ``z = H x + v``, ``v ~ N(0, diag(σ²))``), and
 for a delayed measurement the closed-form KF of the state augmented with the copies taken at
@@ -35,7 +36,10 @@ from urbannav.filters import registry
 from urbannav.filters.registry import ESTIMATORS
 from urbannav.measurement import MeasModel
 
-KINDS = sorted(ESTIMATORS)
+#: the estimators that fly a process model (``predict`` with ``step_fn``); those propagated by
+#: an IMU (``process_input``, the INS) have their own shared suite against an independent NumPy
+#: error-state EKF: tests/ins/test_every_process_input_estimator.py
+KINDS = [k for k in sorted(ESTIMATORS) if not registry.build(k).process_input]
 #: ensemble size for the ensemble estimators (a kind not named in OPTIONS runs its defaults)
 M_ENSEMBLE = 4000
 OPTIONS: dict[str, dict] = {"enkf": {"particles": M_ENSEMBLE}}

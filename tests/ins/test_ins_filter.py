@@ -8,7 +8,7 @@ import functools
 import jax
 import jax.numpy as jnp
 import numpy as np
-import scipy.linalg
+from ins_reference import NumpyEsEkf as _NumpyEsEkf
 from ins_truth import flight
 from scipy.spatial.transform import Rotation
 from scipy.stats import chi2
@@ -84,90 +84,6 @@ def _R_np(q):
 # ------------------------------------------------------------------------------------------
 # 1. an independent NumPy error-state EKF on the same samples
 # ------------------------------------------------------------------------------------------
-
-
-class _NumpyEsEkf:
-    """Error-state EKF written from Groves 2013 ch. 14 / Sola 2017 with SciPy rotations: its
-    own trapezoid mechanisation, F and G, Van Loan with scipy.linalg.expm (or I + F dt), Joseph
-    update, injection and reset (G_r = I + [dtheta/2 x] on the attitude block)."""
-
-    def __init__(self, spec, p, v, R, P0, f0, w0, exact):
-        self.p, self.v, self.R = np.array(p, float), np.array(v, float), R
-        self.ba, self.bg = np.zeros(3), np.zeros(3)
-        self.P = np.array(P0, float)
-        self.f_prev, self.w_prev = np.array(f0), np.array(w0)
-        self.Ta = np.asarray(spec.accel_bias_corr_time_s)
-        self.Tg = np.asarray(spec.gyro_bias_corr_time_s)
-        self.Qc = np.diag(
-            np.concatenate(
-                [
-                    np.square(spec.accel_noise_density_mps2_rthz),
-                    np.square(spec.gyro_noise_density_rps_rthz),
-                    2 * np.square(spec.accel_bias_instability_mps2) / self.Ta
-                    + np.square(spec.accel_random_walk_mps2_rts),
-                    2 * np.square(spec.gyro_bias_instability_rps) / self.Tg
-                    + np.square(spec.gyro_rate_random_walk_rps_rts),
-                ]
-            )
-        )
-        self.exact = exact
-
-    def predict(self, f1, w1, dt):
-        ba1 = np.exp(-dt / self.Ta) * self.ba
-        bg1 = np.exp(-dt / self.Tg) * self.bg
-        fk, wk = self.f_prev - self.ba, self.w_prev - self.bg
-        fk1, wk1 = f1 - ba1, w1 - bg1
-        C = self.R.as_matrix()
-        R1 = self.R * Rotation.from_rotvec(0.5 * (wk + wk1) * dt)
-        v1 = self.v + 0.5 * (self.R.apply(fk) + R1.apply(fk1)) * dt + np.array([0, 0, G]) * dt
-        p1 = self.p + 0.5 * (self.v + v1) * dt
-        F = np.zeros((15, 15))
-        F[0:3, 3:6] = np.eye(3)
-        F[3:6, 6:9] = -_skew(C @ fk)
-        F[3:6, 9:12] = -C
-        F[6:9, 12:15] = -C
-        F[9:12, 9:12] = -np.diag(1 / self.Ta)
-        F[12:15, 12:15] = -np.diag(1 / self.Tg)
-        Gm = np.zeros((15, 12))
-        Gm[3:6, 0:3] = -C
-        Gm[6:9, 3:6] = -C
-        Gm[9:15, 6:12] = np.eye(6)
-        gqg = Gm @ self.Qc @ Gm.T
-        if self.exact:
-            M = scipy.linalg.expm(np.block([[-F, gqg], [np.zeros((15, 15)), F.T]]) * dt)
-            phi = M[15:, 15:].T
-            qd = phi @ M[:15, 15:]
-            qd = 0.5 * (qd + qd.T)
-        else:
-            phi, qd = np.eye(15) + F * dt, gqg * dt
-        P = phi @ self.P @ phi.T + qd
-        self.P = 0.5 * (P + P.T)
-        self.p, self.v, self.R, self.ba, self.bg = p1, v1, R1, ba1, bg1
-        self.f_prev, self.w_prev = np.array(f1), np.array(w1)
-
-    def update(self, z, h, H, R):
-        nu = z - h
-        S = H @ self.P @ H.T + R
-        K = self.P @ H.T @ np.linalg.inv(S)
-        dx = K @ nu
-        A = np.eye(15) - K @ H
-        P = A @ self.P @ A.T + K @ R @ K.T
-        self.p = self.p + dx[0:3]
-        self.v = self.v + dx[3:6]
-        self.R = Rotation.from_rotvec(dx[6:9]) * self.R
-        self.ba = self.ba + dx[9:12]
-        self.bg = self.bg + dx[12:15]
-        Gr = np.eye(15)
-        Gr[6:9, 6:9] += 0.5 * _skew(dx[6:9])
-        self.P = Gr @ (0.5 * (P + P.T)) @ Gr.T
-        return nu, float(nu @ np.linalg.solve(S, nu))
-
-    def position(self, lever_b):
-        l_n = self.R.apply(lever_b)
-        H = np.zeros((3, 15))
-        H[:, 0:3] = np.eye(3)
-        H[:, 6:9] = -_skew(l_n)
-        return self.p + l_n, H
 
 
 LEVER_B = np.array([0.3, -0.1, -0.2])  # GNSS antenna from the IMU, body axes (m)

@@ -26,6 +26,8 @@ def test_types_and_table1_states():
         "gnss",  # not in the paper: GNSS from the city's geometry (issue 13)
         "baro",  # not in the paper: barometer with a drifting bias (issue 32)
         "magnetometer",  # not in the paper: heading with hard iron and disturbances (issue 32)
+        "inertial",  # not in the paper: strapdown IMU samples for the INS (issue 32)
+        "gnss_velocity",  # not in the paper: ground velocity from Doppler (issue 32)
     )
     table1 = {
         "gps": ("x_N", "x_E", "h", "V_T"),

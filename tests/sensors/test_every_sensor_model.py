@@ -20,8 +20,8 @@ fixed true state; the checks:
   the correlations within 4.5/sqrt(n) of 0. For the Eq. 4 models (``table``, ``otdoa`` table
   mode, ``optical_flow``, ``range``) ``h`` and ``sigma`` are derived here by hand from the
   catalogue's printed values (Tables 4-6, Eqs. 5-6, ``|p - b_j|``); the models that whiten
-  their own measurement (``gnss``: the receiver fix or the single differences; ``otdoa``
-  geometry: range differences to the reference tower, correlated through it) are checked with
+  their own measurement (``gnss``: the receiver fix or the single differences;
+  ``gnss_velocity``: the Doppler velocity; ``otdoa`` geometry: range differences to the reference tower, correlated through it) are checked with
   their own stated covariance: the whitened innovation ``z - h(x_true, aux)`` on the rows that
   carry information, at a line-of-sight position (NLOS reflections, ``nlos = "reflect"``, add
   a deterministic excess path and are not tested here). A model without a by-hand reference
@@ -84,9 +84,9 @@ VARIANTS: dict[str, list[tuple[str, dict, list]]] = {
     "gnss": [("tight", {"coupling": "tight"}, X_SKY)],
 }
 #: the true state of a model's catalogue-default case (default: in the street)
-POSITION: dict[str, list] = {"gnss": X_SKY}
+POSITION: dict[str, list] = {"gnss": X_SKY, "gnss_velocity": X_SKY}
 #: the models whose noise is whitened by the model itself (checked with their own covariance)
-WHITENED = {"gnss", ("otdoa", "geometry")}
+WHITENED = {"gnss", "gnss_velocity", ("otdoa", "geometry")}
 
 
 def _cases() -> list[tuple[str, str, str, dict, list]]:
@@ -136,12 +136,19 @@ def _full_suite():
     return _CACHE["suite"]
 
 
+#: the truth's specific force (m/s^2, body axes) the cases' environment carries for a model that
+#: senses it (an IMU; the closed loop computes it from the truth's motion)
+F_TEST = [0.8, -0.3, -9.6]
+
+
 def _env(x):
-    """The closed loop's environment at ``x`` (one compile per dtype)."""
+    """The closed loop's environment at ``x`` (one compile per dtype), with :data:`F_TEST` as
+    the specific force."""
     key = ("env", x.dtype.name)
     if key not in _CACHE:
         _CACHE[key] = jax.jit(environment)
-    return _CACHE[key](_CACHE["city"], x)
+    env = _CACHE[key](_CACHE["city"], x)
+    return env._replace(specific_force_b=jnp.asarray(F_TEST, x.dtype))
 
 
 def _program(inst, dtype):
@@ -255,11 +262,50 @@ def _by_hand(sensor_type, model, opts, inst, x, env):
             extra = (d["hard_iron_deg"] ** 2 + d["bias_sigma_deg"] ** 2 + dist**2) * DEG**2
         # the filter's sigma: the white noise only (it does not model the drift)
         return h, np.array([math.sqrt(white**2 + extra)]), np.array([white])
+    if model == "inertial":  # the part's datasheet figures, after one period of 1 s
+        return _inertial_by_hand(spec, inst, x)
     if model == "range":  # |p - b_j| with the printed 1-sigma
         b = np.asarray(opts["beacons"], float)
         h = np.linalg.norm(x[[0, 1, 2]][None, :] - b, axis=1)
         return h, np.full(len(b), _printed_sigma(spec["noise"]["range"], alt, sl))
     return None
+
+
+def _inertial_by_hand(spec, inst, x):
+    """``z = A h + b_to + b_gm + n`` with ``h = [F_TEST, p, q, r]`` at the first sample (the
+    random walks start at zero): per component the variance ``sigma_to^2 + sigma_gm^2 + N^2 /
+    T`` (``T = 1 s``, the suite's period) plus ``(A - I) h``'s, ``A = (I + S)(I + M)``:
+    ``s_i^2 h_i^2 + (1 + s_i^2) m_i^2 sum_{j != i} h_j^2``, from the catalogue part's printed
+    figures (imu_parts.toml, read here; g = 9.80665 for micro-g). The filter's stated sigma is
+    the white noise's, ``N / sqrt(T)``."""
+    parts = tomllib.loads((resources.files("urbannav.ins") / "imu_parts.toml").read_text())
+    name = next(k for k, v in parts["parts"].items() if v["name"] == inst.extra.spec.name)
+    e = parts["parts"][name]
+    g0 = 9.80665
+    ug = 1e-6 * g0
+    dps = math.pi / 180.0
+    acc = dict(
+        n=e["accel_noise_density_ug_rthz"] * ug, gm=e["accel_bias_instability_ug"] * ug,
+        to=e["accel_turn_on_bias_mg"] * 1e-3 * g0, s=e["accel_scale_factor_ppm"] * 1e-6,
+        m=e["accel_misalignment_mrad"] * 1e-3,
+    )  # fmt: skip
+    gyr = dict(
+        n=e["gyro_noise_density_dps_rthz"] * dps, gm=e["gyro_bias_instability_dph"] * dps / 3600,
+        to=e["gyro_turn_on_bias_dps"] * dps, s=e["gyro_scale_factor_ppm"] * 1e-6,
+        m=e["gyro_misalignment_mrad"] * 1e-3,
+    )  # fmt: skip
+    # the catalogue's Gauss-Markov sigma from the Allan floor B: 0.664 B / 0.6174 (its header)
+    for d in (acc, gyr):
+        d["gm"] = 0.664 * d["gm"] / 0.6174
+    h = np.concatenate([F_TEST, x[[STATE_INDEX[s] for s in ("p", "q", "r")]]])
+    var, white = [], []
+    for tri, d in ((h[:3], acc), (h[3:], gyr)):
+        for i in range(3):
+            others = float(np.sum(tri**2) - tri[i] ** 2)
+            mis = d["s"] ** 2 * tri[i] ** 2 + (1 + d["s"] ** 2) * d["m"] ** 2 * others
+            var.append(d["to"] ** 2 + d["gm"] ** 2 + d["n"] ** 2 + mis)
+            white.append(d["n"])
+    return h, np.sqrt(var), np.asarray(white)
 
 
 def _expected_m(sensor_type, model, opts):
@@ -274,6 +320,10 @@ def _expected_m(sensor_type, model, opts):
         return len(opts["towers"])
     if model == "gnss":
         return 12  # max_sats default, fewer than the satellites of the nominal GPS almanac
+    if model == "gnss_velocity":
+        return 3  # v_N, v_E, v_D
+    if model == "inertial":
+        return 6  # f_b (3), w_b (3)
     return None
 
 
@@ -317,8 +367,8 @@ def test_every_registered_model_is_a_sensor_model_instance(model):
 @pytest.mark.parametrize("case_id", IDS)
 def test_own_acquisition_flag_matches_the_model(case_id):
     """``has_own_acquisition`` is true exactly for the models that whiten their own measurement
-    (this file's list: GNSS, OTDOA geometry), and then ``measure`` gives an acquisition;
-    otherwise ``measure`` gives None (the Eq. 4 path)."""
+    (this file's list: GNSS, GNSS velocity, OTDOA geometry), and then ``measure`` gives an
+    acquisition; otherwise ``measure`` gives None (the Eq. 4 path)."""
     _, _, model, opts, _ = _case(case_id)
     inst = _full_suite()[_sensor_name(case_id)]
     m = stypes.model(model)
@@ -511,7 +561,11 @@ def test_noise_statistics_against_the_stated_sigma(case_id, dtype):
         sig_f = filt[0] if filt else sig_ref
         np.testing.assert_allclose(sigma, np.broadcast_to(sig_f, sigma.shape), rtol=1e-6)
         h_model = np.asarray(inst.meas_model().predict(jnp.asarray(x)), float)
-        np.testing.assert_allclose(h_model, h_ref, rtol=1e-12, atol=1e-9)
+        if smodels.senses_specific_force(inst):  # the model's h is the quasi-static one
+            h_model, h_ref_cmp = h_model[3:], h_ref[3:]  # ... whose rates are the truth's
+        else:
+            h_ref_cmp = h_ref
+        np.testing.assert_allclose(h_model, h_ref_cmp, rtol=1e-12, atol=1e-9)
         w = (z - h_ref) / sig_ref
     n = w.shape[0]
     mean = w.mean(axis=0)

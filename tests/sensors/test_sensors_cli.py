@@ -40,7 +40,7 @@ def test_list_json_shows_tables_4_5_6():
     assert tb["lte_horizontal"]["towers"]["ALT-3"]["SL-1"] == "7-10"
     assert set(t) == {
         "gps", "ahrs", "ads", "imu", "vision", "lte", "gps_imu", "ads_imu", "range", "gnss",
-        "baro", "magnetometer",
+        "baro", "magnetometer", "inertial", "gnss_velocity",
     }  # fmt: skip
     names = {e["name"] for e in d["survey"]}
     assert "a1.gps.vt.langelaan2011" in names

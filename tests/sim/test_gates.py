@@ -137,7 +137,9 @@ def _step_run(kind, gated, runs=16, n=40, k_step=20, bias_m=30.0):
     return [np.asarray(a) for a in jax.jit(jax.vmap(one))(keys)]
 
 
-@pytest.mark.parametrize("kind", registry.kinds())
+@pytest.mark.parametrize(
+    "kind", [k for k in registry.kinds() if not registry.build(k).process_input]
+)
 def test_a_planted_step_is_rejected_from_its_first_step(kind):
     """Every registered estimator: a 30 m step (20 sigma) in one axis of the fix is rejected
     at its first step and after; before it nothing is rejected (false-alarm probability

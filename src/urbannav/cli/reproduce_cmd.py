@@ -110,6 +110,10 @@ def register(app: typer.Typer) -> None:
         c.print(f"backend {res['backend']} ({res['device']}), jax {res['jax']}")
         c.print(f"ours ENKF: {res['ours_enkf_particle_steps_per_s']:.3g} particle-steps/s")
         c.print(f"ours EKF:  {res['ours_ekf_run_steps_per_s']:.3g} run-steps/s")
+        c.print(
+            f"ours INS:  {res['ours_ins_run_steps_per_s']:.3g} run-steps/s "
+            f"(x{res['ratio_ins_ekf']:.2f} of the EKF's)"
+        )
         if "turbulence_time_ratio" in res:
             c.print(
                 f"ours EKF, still / moderate turbulence: "

@@ -131,6 +131,13 @@ class Scenario(_Strict):
                 steps = (1.0 / val) / dt if key == "rate_hz" else val / dt
                 # 6.67 Hz is the paper's 0.15 s period: accept 1/6.67 = 0.14993 s at 0.01 s.
                 tol = 0.01 if key == "rate_hz" else STEP_TOLERANCE * max(1.0, steps)
+                if key == "rate_hz" and steps < 1.0 - tol:
+                    raise _CrossFieldError(
+                        f"sensors.{name}.{key}",
+                        f"is faster than the clock (1/dt_s = {1.0 / dt:g} Hz): set a smaller "
+                        "montecarlo.dt_s",
+                        val,
+                    )
                 if abs(steps - round(steps)) > tol or round(steps) < 1:
                     raise _CrossFieldError(
                         f"sensors.{name}.{key}",

@@ -17,9 +17,13 @@ A mean-and-covariance estimator subclasses :class:`urbannav.filters.gaussian.Gau
 
 ``init(key, x0 (nx,), P0 (nx, nx), n_slots) -> state``
     the prior ``N(x0, P0)`` (drawn as the paper does, Sec. III.E) and empty slots.
-``predict(state, u (nu,), step_fn, Q, key) -> state``
+``predict(state, u (nu,), step_fn, Q, key, inputs=None) -> state``
     ``x_c <- f(x_c, u) + w``, ``w ~ N(0, Q)``, clones held; ``step_fn(x (nx,), u) -> (nx,)``;
-    ``Q (nx, nx)`` or its diagonal ``(nx,)`` (both forms give the same result).
+    ``Q (nx, nx)`` or its diagonal ``(nx,)`` (both forms give the same result). An estimator
+    with ``process_input`` (static, True: the strapdown INS) is propagated by a sensor's
+    samples instead of the aircraft model: ``inputs`` is then a :class:`ProcessInput` (the
+    sample that arrives at this step, its validity, the sampling period and the sensor's
+    traced parameters); the others get ``None`` and never see that sensor.
 ``update(state, model, z (m,), sigma, valid (), slot, key, aux=None) -> (state, UpdateInfo)``
     fuse ``z = h(x_b) + v``, ``v ~ N(0, R)`` with ``R = diag(sigma^2)`` for ``sigma (m,)`` (every
     sensor of the engine) or ``R = sigma`` for an ``(m, m)`` array, where ``x_b`` is the current block
@@ -59,6 +63,18 @@ class UpdateInfo(NamedTuple):
     K: jnp.ndarray | None = None
 
 
+class ProcessInput(NamedTuple):
+    """The process input of one step for an estimator with ``process_input``: ``z (m,)`` the
+    sample that arrives (an IMU: ``[f_b (3,), w_b (3,)]``), ``valid ()`` (False: no sample at
+    this step, the estimator holds), ``period_s ()`` the sampling period (traced), ``params``
+    the input sensor's filter-side traced options (an IMU: its error parameters)."""
+
+    z: Any
+    valid: Any
+    period_s: Any
+    params: Any
+
+
 class Estimator(abc.ABC):
     """The one base class of an estimator (see the module docstring for the maths and shapes).
 
@@ -70,6 +86,9 @@ class Estimator(abc.ABC):
     #: static: the process model is applied to many states at once (sigma points, members), so
     #: the engine hands ``predict`` the unrolled RK4 that XLA fuses across them
     ensemble_step: ClassVar[bool] = False
+    #: static: propagated by a sensor's samples (``predict``'s ``inputs``, :class:`ProcessInput`;
+    #: the strapdown INS by its IMU) rather than by the aircraft model
+    process_input: ClassVar[bool] = False
     #: ensemble size ``M`` of an ensemble estimator (a "particle-step" is one member's step);
     #: 0 for an estimator that carries a mean and a covariance (EKF, UKF)
     members: int = 0
@@ -77,13 +96,22 @@ class Estimator(abc.ABC):
     #: (err, norm)``: a method where the estimator has one
     gain_check: Callable[..., Any] | None = None
 
+    #: names of the states the estimator reports beyond the paper's 12 (:meth:`aux_mean_std`;
+    #: the INS's IMU biases), recorded as ``aux_estimate`` / ``aux_std``
+    aux_state_names: ClassVar[tuple[str, ...]] = ()
+
+    def aux_mean_std(self, state) -> tuple[jnp.ndarray, jnp.ndarray]:
+        """Mean and standard deviation ``(n_aux,)`` of :attr:`aux_state_names`."""
+        raise NotImplementedError
+
     @abc.abstractmethod
     def init(self, key, x0, P0, n_slots: int = 0) -> Any:
         """The prior ``N(x0, P0)`` and ``n_slots`` empty clone slots."""
 
     @abc.abstractmethod
-    def predict(self, state, u, step_fn: Callable, Q, key=None) -> Any:
-        """Propagate the current block; clones held."""
+    def predict(self, state, u, step_fn: Callable, Q, key=None, inputs=None) -> Any:
+        """Propagate the current block; clones held (``inputs``: a :class:`ProcessInput` for
+        an estimator with ``process_input``, else None)."""
 
     @abc.abstractmethod
     def update(

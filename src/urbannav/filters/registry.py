@@ -23,6 +23,7 @@ ESTIMATORS: dict[str, str] = {
     "ekf": "urbannav.filters.ekf",
     "enkf": "urbannav.filters.enkf",
     "ukf": "urbannav.filters.ukf",
+    "ins": "urbannav.filters.ins",
 }
 
 

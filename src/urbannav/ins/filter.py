@@ -112,7 +112,7 @@ def predict(
     nav1 = me.step(nom.nav, f_hat_k, w_k - nom.b_g, f_meas_b - b_a1, w_meas_b - b_g1, dt_s, g_mps2)
     F, G = es.system_matrices(nom.nav.q_nb, f_hat_k, tau_a, tau_g)
     phi, qd = es.discretise(F, G, es.noise_psd(params), dt_s, exact)
-    P = phi @ state.P @ phi.T + qd
+    P = propagate_covariance(state.P, phi, qd)
     return InsFilterState(
         es.InsState(nav1, b_a1, b_g1),
         0.5 * (P + P.T),
@@ -122,7 +122,56 @@ def predict(
     )
 
 
-def _noise_cov(R_or_sigma, m: int, dtype):
+def propagate_covariance(P, phi, qd):
+    """``P <- Phi P Phi^T + Qd`` on the current 15-block of a covariance that may be augmented
+    with clone blocks (``P`` (15 (1 + S), 15 (1 + S))): ``P_cc <- Phi P_cc Phi^T + Qd``,
+    ``P_cs <- Phi P_cs``, the clones' own blocks held (stochastic cloning, Sec. III.E)."""
+    n = es.N_ERROR
+    P = P.at[:n, :].set(phi @ P[:n, :])
+    P = P.at[:, :n].set(P[:, :n] @ phi.T)
+    return P.at[:n, :n].add(qd)
+
+
+def kalman_update(P, nu, H, R):
+    """``(dx (n,), P+ (n, n), nis ())`` of the error-state update with innovation ``nu (m,)``,
+    Jacobian ``H (m, n)`` and noise ``R (m, m)`` about a zero prior error: ``S = H P H^T + R``,
+    ``K = P H^T S^-1`` (Cholesky), ``dx = K nu``, Joseph form ``P+ = (I - K H) P (I - K H)^T +
+    K R K^T`` (symmetrised), ``nis = nu^T S^-1 nu``. ``n`` may include clone blocks."""
+    S = H @ P @ H.T + R
+    S = 0.5 * (S + S.T)
+    cho = jax.scipy.linalg.cho_factor(S, lower=True)
+    K = jax.scipy.linalg.cho_solve(cho, H @ P).T  # P H^T S^-1 (P, S symmetric)
+    nis = nu @ jax.scipy.linalg.cho_solve(cho, nu)
+    ikh = jnp.eye(P.shape[0], dtype=P.dtype) - K @ H
+    P_plus = ikh @ P @ ikh.T + K @ R @ K.T
+    return K @ nu, 0.5 * (P_plus + P_plus.T), nis
+
+
+def sequential_update(P, nu, H, r_diag):
+    """:func:`kalman_update` for a diagonal ``R = diag(r_diag)`` (m,) as ``m`` scalar updates
+    (equal in exact arithmetic; ``O(m n^2)`` instead of ``O(n^3)``): row ``j`` with ``h_j``
+    (n,), ``u = P h_j``, ``s = h_j^T u + r_j``, the innovation ``e = nu_j - h_j^T dx`` against
+    the state so far, ``dx <- dx + u e / s`` and ``P <- P - u u^T / s`` (the scalar row's Joseph
+    form ``(I - k h^T) P (I - k h^T)^T + r k k^T`` with ``k = u / s`` is this exactly, and the
+    outer product keeps ``P`` symmetric); ``nis`` the sum of the rows' ``e^2 / s`` (the batch
+    NIS, by the chain rule of sequential whitening). The rows are unrolled (``m`` is static)."""
+    n = P.shape[0]
+    dx = jnp.zeros((n,), P.dtype)
+    nis = jnp.zeros((), P.dtype)
+    for j in range(H.shape[0]):
+        h = H[j]
+        u = P @ h
+        s = h @ u + r_diag[j]
+        e = nu[j] - h @ dx
+        dx = dx + u * (e / s)
+        w = u * jax.lax.rsqrt(s)
+        P = P - jnp.outer(w, w)  # w_i w_j: symmetric bit for bit
+        nis = nis + e * e / s
+    return dx, P, nis
+
+
+def noise_cov(R_or_sigma, m: int, dtype):
+    """``R (m, m)`` from a covariance or from standard deviations ``sigma (m,)``."""
     r = jnp.asarray(R_or_sigma, dtype)
     if r.ndim == 2:
         return r
@@ -141,17 +190,9 @@ def update(state: InsFilterState, z, h_nominal, H, R, valid=True):
     z = jnp.asarray(z, dtype)
     H = jnp.asarray(H, dtype)
     m = z.shape[0]
-    Rm = _noise_cov(R, m, dtype)
+    Rm = noise_cov(R, m, dtype)
     nu = z - h_nominal
-    S = H @ P @ H.T + Rm
-    S = 0.5 * (S + S.T)
-    cho = jax.scipy.linalg.cho_factor(S, lower=True)
-    K = jax.scipy.linalg.cho_solve(cho, H @ P).T  # P H^T S^-1 (P, S symmetric)
-    nis = nu @ jax.scipy.linalg.cho_solve(cho, nu)
-    dx = K @ nu
-    ikh = jnp.eye(P.shape[0], dtype=dtype) - K @ H
-    P_plus = ikh @ P @ ikh.T + K @ Rm @ K.T
-    P_plus = 0.5 * (P_plus + P_plus.T)
+    dx, P_plus, nis = kalman_update(P, nu, H, Rm)
     nominal, _, P_reset = es.inject_and_reset(state.nominal, dx, P_plus)
     new = state._replace(nominal=nominal, P=0.5 * (P_reset + P_reset.T))
     valid = jnp.asarray(valid)

@@ -37,6 +37,9 @@ class Env(NamedTuple):
     wall_left_m: Any  #: float, perpendicular distance to the wall on the left; inf if none
     wall_right_m: Any  #: float, distance to the wall on the right; inf if none
     in_intersection: Any  #: bool
+    #: (3,) the truth's specific force in body axes (m/s^2), for a suite with a model that
+    #: senses it (``SensorModel.senses_specific_force``: an IMU); None otherwise
+    specific_force_b: Any = None
 
 
 def make_env(
@@ -179,8 +182,14 @@ def acquire_with_state(
     """:func:`acquire` for a sensor whose errors have memory: the state advanced over the
     ``period_s`` since the previous acquisition (:meth:`SensorModel.advance_state`, with
     ``state_step_key``), then Eq. 4 plus its error, ``z = h(x) + e(state) + sigma N(0, I)``.
-    Returns ``((z, filter_sigma, valid, ()), state)``."""
+    Returns ``((z, filter_sigma, valid, ()), state)``. A model with a stateful acquisition of
+    its own (:meth:`SensorModel.acquire_with_state` not None, an IMU) returns these itself."""
     model = _types.model(inst.model)
+    own = model.acquire_with_state(
+        inst, x_true, env, key, state_step_key, period_s, dtype, state, params, filter_params
+    )
+    if own is not None:
+        return own
     state = model.advance_state(inst, state, state_step_key, period_s, dtype, params)
     meas = measure(inst, x_true, env, key, params, state=state)
     return (meas.z, filter_sigma(inst, env, dtype, filter_params), meas.valid, ()), state
@@ -196,6 +205,29 @@ def never_available(inst) -> bool:
     if table is None:
         return False
     return not bool(np.any(np.asarray(table, dtype=bool)))
+
+
+def truth_names(inst) -> tuple[str, ...]:
+    """Names of the values of a stateful sensor's error process recorded beside the estimates
+    (:meth:`SensorModel.truth_names`; an IMU's biases), ``()`` for the others."""
+    return tuple(_types.model(inst.model).truth_names(inst))
+
+
+def truth_values(inst, state):
+    """``(n,)`` the values of :func:`truth_names` of the error process ``state``."""
+    return _types.model(inst.model).truth_values(inst, state)
+
+
+def senses_specific_force(inst) -> bool:
+    """Whether ``inst``'s acquisition reads ``Env.specific_force_b`` (static; its model's
+    :attr:`~SensorModel.senses_specific_force`: an IMU)."""
+    return bool(_types.model(inst.model).senses_specific_force)
+
+
+def process_input(inst) -> bool:
+    """Whether ``inst``'s samples are a process input (static; its model's
+    :attr:`~SensorModel.process_input`: an IMU)."""
+    return bool(_types.model(inst.model).process_input)
 
 
 def uses_prior(inst) -> bool:

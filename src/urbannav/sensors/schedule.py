@@ -137,13 +137,19 @@ def from_seconds(
         raise InputError(
             "phase must not be negative", field=f"{field_prefix}.phase_s", value=phase_s
         )
+    faster = f"rate is faster than the time step (1/dt = {1.0 / dt:g} Hz)"
+    if rate * dt > 1.0 + STEP_REL_TOL and not round_to_steps:  # before the whole-step test
+        raise InputError(
+            f"{faster}: set a smaller montecarlo.dt_s", field=f"{field_prefix}.rate_hz",
+            value=rate_hz,
+        )  # fmt: skip
     period = _whole_steps(
         1.0 / rate, dt, field=f"{field_prefix}.rate_hz", round_to_steps=round_to_steps
     )
     if period < 1:
         if not round_to_steps:
             raise InputError(
-                f"rate is faster than the time step (1/dt = {1.0 / dt:g} Hz)",
+                faster,
                 field=f"{field_prefix}.rate_hz",
                 value=rate_hz,
             )

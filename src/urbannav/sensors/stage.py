@@ -73,8 +73,9 @@ def sense(
     :class:`~urbannav.sensors.noise_params.NoiseParams` (traced engine inputs).
     ``truth_model``: a measurement model the truth measures with instead of the instance's
     (the ground-relative speeds in wind, :mod:`urbannav.wind.ground`; it takes the whole
-    ``x``); ``diag``: ``(n_diag,)`` the diagnostics of the latest acquisition for a sensor that
-    has them, ``None`` otherwise; ``prior``: for a sensor whose acquisition the filter aids
+    ``x``; a model with its own acquisition is given the whole ``x`` instead); ``diag``:
+    ``(n_diag,)`` the diagnostics of the latest acquisition for a sensor that has them,
+    ``None`` otherwise; ``prior``: for a sensor whose acquisition the filter aids
     (:func:`urbannav.sensors.acquisition.uses_prior`), a function returning the filter's latest
     ``(mean, cov)``, evaluated only when the sensor acquires; ``state``: for a sensor whose
     errors have memory (:func:`urbannav.sensors.acquisition.has_state`), its error process's
@@ -83,14 +84,19 @@ def sense(
     n = line.valid.shape[0]
     due = is_acquisition(schedule, k)
     x_true = x[:12] if in_air else x
+    # a model with its own acquisition and ground-relative components (GNSS Doppler velocity)
+    # measures in the wind itself: it is given the whole [x, wind] (static)
+    own_wind = truth_model is not None and acquisition.own_acquisition(inst)
+    eq4_truth = truth_model is not None and not own_wind
+    x_acq = x if own_wind else x_true
 
     def acquire():  # (z, filter sigma, valid, aux): Eq. 4 or the model's own
         key = acquisition_key(sensor_key, k)
-        if truth_model is not None:  # static
+        if eq4_truth:  # static
             m = acquisition.measure(inst, x, env, key, params, model=truth_model)
             return m.z, acquisition.filter_sigma(inst, env, dtype, filter_params), m.valid, ()
         pr = None if prior is None else prior()
-        return acquisition.acquire(inst, x_true, env, key, k, dtype, params, filter_params, pr)
+        return acquisition.acquire(inst, x_acq, env, key, k, dtype, params, filter_params, pr)
 
     j_acq = slot_of(schedule, k, n)
     if state is not None:  # static: a drifting error (no diagnostics, Eq. 4's acquisition)
@@ -110,14 +116,14 @@ def sense(
     else:
 
         def with_diagnostics(c):  # the acquisition and its diagnostics from one evaluation
-            if truth_model is not None:  # static
+            if eq4_truth:  # static
                 out = acquire()
                 vals = acquisition.diagnostics(inst, x_true, env, k, dtype, params)
             else:
                 key = acquisition_key(sensor_key, k)
                 pr = None if prior is None else prior()
                 out, vals = acquisition.acquire_diagnostics(
-                    inst, x_true, env, key, k, dtype, params, filter_params, pr
+                    inst, x_acq, env, key, k, dtype, params, filter_params, pr
                 )
             return _store(c[0], j_acq, out), jnp.stack([jnp.asarray(v, dtype) for v in vals])
 

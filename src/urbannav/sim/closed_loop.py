@@ -37,6 +37,7 @@ from urbannav.states import PSI, XE, XN
 from urbannav.states import H as H_IDX
 from urbannav.vehicle import dispersion, guidance, integrate
 from urbannav.vehicle.dynamics import derivatives
+from urbannav.vehicle.specific_force import specific_force
 from urbannav.wind import field as air_field
 from urbannav.wind import ground as air_ground
 
@@ -101,11 +102,29 @@ class Record(NamedTuple):
     #: fusions, none rejected); None without a gated sensor
     gate_tested: Any = None
     gate_rejected: Any = None
+    #: (n_rec+1, n_aux) the estimator's states beyond the paper's 12 and their 1-sigma (the
+    #: INS's IMU bias estimates; names ``Estimator.aux_state_names``), None if it has none
+    aux_estimate: Any = None
+    aux_std: Any = None
+    #: (n_rec+1, n_truth) the sensors' error processes at their latest acquisition (an IMU's
+    #: total biases; names :func:`sensor_truth_names`), None without such a sensor
+    sensor_truth: Any = None
 
 
 def diagnostic_names(model: Model) -> tuple[tuple[str, str], ...]:
     """``(sensor, name)`` of each column of ``Record.diag`` (the sensors' ``DIAGNOSTICS``)."""
     return tuple((inst.name, n) for inst in model.suite for n in smodels.diagnostic_names(inst))
+
+
+def sensor_truth_names(model: Model) -> tuple[tuple[str, str], ...]:
+    """``(sensor, name)`` of each column of ``Record.sensor_truth`` (the stateful sensors'
+    ``truth_names``)."""
+    return tuple(
+        (inst.name, n)
+        for inst in model.suite
+        if smodels.has_state(inst)
+        for n in smodels.truth_names(inst)
+    )
 
 
 def environment(city, x, *, max_range_m=jnp.inf):
@@ -138,6 +157,21 @@ def make_truth_step(model: Model):
         return x_next
 
     return truth_step
+
+
+def truth_specific_force(x, u, params, air_env=None, dt_s: float = 1.0):
+    """``f_b (3,)``: the specific force an IMU at the truth's centre of gravity senses at ``x``
+    (the end of the step) with the control ``u`` held over the step
+    (:func:`urbannav.vehicle.specific_force.specific_force`); in the air (``air_env``, the
+    :class:`urbannav.wind.field.AirSample` of the step) with the wind, its rate over the step
+    and the angular gusts at the step's end, as the truth step's last RK4 stage sees them
+    (``dt_s``: the step, for the wind's rate)."""
+    if air_env is None:
+        return specific_force(x, u, params)[0]
+    dtype = x.dtype
+    w1 = air_env.wind1.astype(dtype)
+    wdot = (w1 - air_env.wind0.astype(dtype)) / jnp.asarray(dt_s, dtype)
+    return specific_force(x, u, params, w1, wdot, air_env.pqr1.astype(dtype))[0]
 
 
 def _nees(xm, P, x_true):
@@ -176,6 +210,13 @@ def make_run(model: Model, *, record_gain: bool = False):
     aided = [smodels.uses_prior(inst) for inst in suite]
     # sensors whose errors have memory (their state in the carry), static
     stateful = [smodels.has_state(inst) for inst in suite]
+    # a sensor that reads the truth's specific force (an IMU): computed once per step, static
+    kinematic = any(smodels.senses_specific_force(inst) for inst in suite)
+    est = filt.estimator
+    n_aux = len(est.aux_state_names) if est is not None else 0  # the INS's biases, static
+    # the sensors' error processes recorded beside the estimates (an IMU's biases), static
+    truth_names = [smodels.truth_names(inst) if stateful[i] else () for i, inst in enumerate(suite)]
+    n_truth = sum(len(t) for t in truth_names)
     # sensors measuring a ground-relative speed (GPS speed, optical flow): in wind, the truth
     # measures |v_g| (urbannav.wind.ground); in still air the plain model, unchanged
     ground = [
@@ -220,8 +261,15 @@ def make_run(model: Model, *, record_gain: bool = False):
                 c.x, u_true, air_env, streams.step_key(k_truth, k), params=params_true, q_sd=q_sd
             )
             k1 = k + 1
-            # 3. environment at the true position
+            # 3. environment at the true position (with an IMU: the truth's specific force at
+            # t_{k+1} under the control held over the step, urbannav.vehicle.specific_force)
             env = environment(city, x_next)
+            if kinematic:  # static
+                env = env._replace(
+                    specific_force_b=truth_specific_force(
+                        x_next, u_true, params_true, air_env, model.dt_s
+                    )
+                )
             x_sense = x_next
             if air is not None:
                 air_c = air_field.observe(air, arrays.air, air_c, env.alt_class, env.sl_class)
@@ -271,6 +319,7 @@ def make_run(model: Model, *, record_gain: bool = False):
                 schedules=traced_schedules,
                 key_index=arrays.sensor_keys,
                 gates=arrays.gates,
+                input_params=tuple(fp.options for _, fp in arrays.noise),
             )
             nis_sum, nis_cnt, gate = c.nis_sum, c.nis_count, c.gate
             if n_s:
@@ -299,7 +348,7 @@ def make_run(model: Model, *, record_gain: bool = False):
             )
             return c, ys
 
-        def snapshot(x, fs, k, air_s=None, diag=None, gate=None):
+        def snapshot(x, fs, k, air_s=None, diag=None, gate=None, sst=None):
             xm, P = filt.mean_cov(fs)
             env = environment(city, x)
             avail = [
@@ -318,6 +367,18 @@ def make_run(model: Model, *, record_gain: bool = False):
                     out = out + (xm[12:14], sd[12:14])
             if has_gate:  # static: the gate's counts so far (tested, rejected)
                 out = out + (gate[0], gate[1])
+            if n_aux:  # static: the estimator's own states (the INS's IMU biases) and sigmas
+                out = out + tuple(est.aux_mean_std(fs))
+            if n_truth:  # static: the sensors' error processes at the latest acquisition
+                out = out + (
+                    jnp.concatenate(
+                        [
+                            jnp.asarray(smodels.truth_values(inst, sst[i]), dtype)
+                            for i, inst in enumerate(suite)
+                            if truth_names[i]
+                        ]
+                    ),
+                )
             return out
 
         def block(c: Carry, j):
@@ -327,7 +388,8 @@ def make_run(model: Model, *, record_gain: bool = False):
             if air is not None:
                 eta = air_field.block_noise(air, streams.step_key(k_air, j), R, dtype)
             c, ys = lax.scan(one_step, c, (ks, eta))
-            return c, (snapshot(c.x, c.fstate, (j + 1) * R, c.air, c.diag, c.gate), ys)
+            snap = snapshot(c.x, c.fstate, (j + 1) * R, c.air, c.diag, c.gate, c.sstate)
+            return c, (snap, ys)
 
         air0 = None
         x0_filter = x0
@@ -377,7 +439,7 @@ def make_run(model: Model, *, record_gain: bool = False):
                 else None
             ),
         )
-        first = snapshot(x0, fstate, 0, air0, diag0, carry0.gate)
+        first = snapshot(x0, fstate, 0, air0, diag0, carry0.gate, carry0.sstate)
         carry, (recs, ys) = lax.scan(block, carry0, jnp.arange(n_rec))
         stacked = [jnp.concatenate([f[None], r], axis=0) for f, r in zip(first, recs, strict=True)]
         gains = {}
@@ -386,7 +448,12 @@ def make_run(model: Model, *, record_gain: bool = False):
                 "gain_error": ys[0].reshape((-1, *ys[0].shape[2:])),
                 "gain_norm": ys[1].reshape((-1, *ys[1].shape[2:])),
             }
-        if has_gate:  # static: popped from the end first
+        if n_truth:  # static: popped from the end first
+            gains["sensor_truth"] = stacked.pop()
+        if n_aux:
+            gains["aux_std"] = stacked.pop()
+            gains["aux_estimate"] = stacked.pop()
+        if has_gate:  # static: popped from the end
             gains["gate_rejected"] = stacked.pop()
             gains["gate_tested"] = stacked.pop()
         if has_wind:  # static: popped from the end, before the diagnostics

@@ -11,7 +11,7 @@ import xarray as xr
 from urbannav.config import dump_scenario
 from urbannav.results import metrics
 from urbannav.results.store import provenance
-from urbannav.sim.closed_loop import diagnostic_names
+from urbannav.sim.closed_loop import diagnostic_names, sensor_truth_names
 from urbannav.sim.setup import Model
 from urbannav.states import STATE_NAMES
 
@@ -59,6 +59,14 @@ def to_dataset(rec: dict[str, np.ndarray], model: Model, *, seed: int) -> xr.Dat
     if "gate_tested" in rec:  # the innovation gates: counts from the start to each record
         ds["gate_tested"] = (("run", "time", "sensor"), rec["gate_tested"].astype(np.int32))
         ds["gate_rejected"] = (("run", "time", "sensor"), rec["gate_rejected"].astype(np.int32))
+    if "aux_estimate" in rec:  # the estimator's own states (the INS's IMU biases)
+        ds["aux_estimate"] = (("run", "time", "aux_state"), rec["aux_estimate"])
+        ds["aux_std"] = (("run", "time", "aux_state"), rec["aux_std"])
+        ds = ds.assign_coords(aux_state=list(model.filt.estimator.aux_state_names))
+    if "sensor_truth" in rec:  # the sensors' error processes (an IMU's biases)
+        names = [f"{sensor}_{n}" for sensor, n in sensor_truth_names(model)]
+        ds["sensor_truth"] = (("run", "time", "sensor_state"), rec["sensor_truth"])
+        ds = ds.assign_coords(sensor_state=names)
     if "diag" in rec:  # the sensors' per-step diagnostics, one variable each: gnss_hdop, ...
         names = diagnostic_names(model)
         for c, (sensor, name) in enumerate(names):

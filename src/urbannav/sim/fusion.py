@@ -35,7 +35,7 @@ from jax import lax
 from urbannav.errors import InputError
 from urbannav.filters import registry
 from urbannav.filters.gain_reference import FORMS, with_ekf_reference
-from urbannav.filters.interface import Estimator
+from urbannav.filters.interface import Estimator, ProcessInput
 from urbannav.measurement import MeasModel
 from urbannav.sensors import schedule as sched
 
@@ -63,6 +63,9 @@ class FusedSensor(NamedTuple):
     #: static: the sensor has an innovation gate (its NIS threshold is the traced
     #: ``gates[i]`` of :meth:`Filter.step`)
     gated: bool = False
+    #: static: the sensor's samples are a process input (an IMU): an estimator with
+    #: ``process_input`` takes them in ``predict``; no estimator fuses them
+    process_input: bool = False
 
     @property
     def schedule(self) -> sched.Schedule:
@@ -139,6 +142,26 @@ def _check(sensors, mode, nx):
             )
 
 
+def check_process_input(est: Estimator, n_inputs: int, nx: int = 12) -> None:
+    """An estimator propagated by an IMU (``process_input``) needs exactly one process-input
+    sensor and the paper's 12 states (no wind states): InputError naming ``filter.kind`` /
+    ``filter.wind`` otherwise."""
+    if not est.process_input:
+        return
+    if n_inputs != 1:
+        raise InputError(
+            f"filter kind {est.kind!r} is propagated by an IMU: the scenario needs exactly one "
+            f'inertial sensor ([sensors.NAME] type = "inertial"), it has {n_inputs}',
+            field="filter.kind",
+            value=est.kind,
+        )
+    if nx != 12:
+        raise InputError(
+            f"filter kind {est.kind!r} does not estimate the wind", field="filter.wind",
+            value="estimate",
+        )  # fmt: skip
+
+
 def step_keys(key, n_sensors: int) -> jax.Array:
     """``(1 + n_sensors, 2)`` keys of one filter step (``urbannav.sim.streams``): ``[0]`` the
     predict's (ENKF: ``N(0, Q)`` per member), ``[1 + j]`` the ``j``-th analysis key (ENKF: the
@@ -160,6 +183,7 @@ def make_filter(
     record_gain: bool = False,
     options: Any = None,
     ensemble_step_fn: Callable | None = None,
+    dt_s: float | None = None,
     **overrides: Any,
 ) -> Filter:
     """Build the filter step for the engine.
@@ -172,6 +196,10 @@ def make_filter(
     states at once (``Estimator.ensemble_step``; e.g. the unrolled RK4), default ``step_fn``;
     ``Q (nx, nx)`` process-noise covariance per step; ``sensors`` static tuple of
     :class:`FusedSensor`; ``mode`` delay handling (``"clone"``, ``"acquisition"``, ``"naive"``).
+    ``dt_s``: the clock step (the sampling period of a process input is its period in steps
+    times ``dt_s``). A sensor with ``process_input`` (an IMU) is never fused: an estimator with
+    ``process_input`` (the INS) gets its arrival in ``predict`` (exactly one such sensor is
+    then required), the others ignore it.
     ``record_gain``: report per sensor the Frobenius norm of the closed-form gain minus the gain
     the analysis applied (Appendix B; estimators with a ``gain_check``, i.e. the ENKF).
 
@@ -198,6 +226,10 @@ def make_filter(
         est = with_ekf_reference(est, registry.build("ekf"), step_fn)
         g_shape = (len(FORMS),)
     f_step = ensemble_step_fn if (est.ensemble_step and ensemble_step_fn) else step_fn
+    inputs_at = [i for i, s in enumerate(sensors) if s.process_input]
+    check_process_input(est, len(inputs_at), nx)
+    if est.process_input and dt_s is None:
+        raise ValueError("an estimator with a process input needs dt_s")
     use_clone = mode == "clone"
     per = []
     for s in sensors:
@@ -219,7 +251,9 @@ def make_filter(
         x0 = jnp.asarray(x0)
         return est.init(key, x0, jnp.asarray(P0, x0.dtype), total)
 
-    def step(fstate, u, k, arrivals, key, schedules=None, key_index=None, gates=None):
+    def step(
+        fstate, u, k, arrivals, key, schedules=None, key_index=None, gates=None, input_params=None
+    ):
         """``schedules``: per sensor, the :class:`~urbannav.sensors.schedule.Schedule` as
         (traced) values, when a study varies them in one program; default the static ones.
         ``key_index``: ``(n_sensors,)`` int, the analysis key of each sensor (traced;
@@ -228,7 +262,9 @@ def make_filter(
         (:func:`urbannav.sensors.suite.gate_threshold`, traced; read for the sensors with
         ``FusedSensor.gated`` only): a measurement whose NIS exceeds it is not fused (the
         update is computed and discarded: the state stays the prior, a clone is released as
-        after a fusion), for every estimator alike (its ``UpdateInfo.nis``)."""
+        after a fusion), for every estimator alike (its ``UpdateInfo.nis``).
+        ``input_params``: per sensor, the filter-side traced options (``NoiseParams.options``)
+        of the process-input sensor, read for an estimator with ``process_input``."""
         if any(gated) and gates is None:
             raise ValueError("a gated sensor needs the gates (n_sensors,) thresholds")
         if len(arrivals) != len(sensors):
@@ -240,11 +276,25 @@ def make_filter(
             analysis_keys = [keys[1 + i] for i in range(len(sensors))]
         else:
             analysis_keys = [keys[1 + key_index[i]] for i in range(len(sensors))]
-        fstate = est.predict(fstate, u, f_step, Q, keys[0])
+        if est.process_input:  # static: propagated by the IMU's arrival (its period traced)
+            j = inputs_at[0]
+            z_in, _, valid_in = arrivals[j][:3]
+            period_s = schedules[j].period_steps * jnp.asarray(dt_s, Q.dtype)
+            pin = ProcessInput(z_in, valid_in, period_s, input_params[j])
+            fstate = est.predict(fstate, u, f_step, Q, keys[0], inputs=pin)
+        else:
+            fstate = est.predict(fstate, u, f_step, Q, keys[0])
         dtype = est.mean_std(fstate)[0].dtype
         nan = jnp.asarray(jnp.nan, dtype)
         nis_all, gerr_all, gnorm_all, rej_all = [], [], [], []
         for i in range(len(sensors)):
+            if i in inputs_at:  # static: a process input is not fused
+                nis_all.append(nan)
+                rej_all.append(jnp.zeros((), bool))
+                if record_gain:
+                    gerr_all.append(jnp.full(g_shape, jnp.nan, dtype))
+                    gnorm_all.append(jnp.full(g_shape, jnp.nan, dtype))
+                continue
             z, sigma, valid = arrivals[i][:3]
             # the measurement model's per-acquisition pytree (GNSS), () -> None for the rest
             aux = arrivals[i][3] if len(arrivals[i]) > 3 else ()

@@ -22,15 +22,16 @@ from urbannav.city.pad import pad_to
 from urbannav.city.routing import plan_for_scenario
 from urbannav.config import Scenario
 from urbannav.errors import InputError
+from urbannav.filters import registry
 from urbannav.gnss.site import site_for
-from urbannav.sensors.acquisition import never_available
+from urbannav.sensors.acquisition import never_available, process_input
 from urbannav.sensors.noise_params import noise_params
 from urbannav.sensors.schedule import Capacity, pad_capacity, without_delay
 from urbannav.sensors.schedule import as_array as sched_as_array
 from urbannav.sensors.schedule import capacity as sched_capacity
 from urbannav.sensors.suite import build_suite, needs_city
 from urbannav.sim import streams
-from urbannav.sim.fusion import Filter, FusedSensor, make_filter
+from urbannav.sim.fusion import Filter, FusedSensor, check_process_input, make_filter
 from urbannav.sim.world import World, build_city, prepare
 from urbannav.states import N_STATES, STATE_NAMES
 from urbannav.vehicle import guidance, integrate, linearise
@@ -154,6 +155,10 @@ def check_scenario(
     the world, whose ``scenario`` the caller goes on with. Raises :class:`InputError` naming the field."""
 
     suite = build_suite(scenario.sensors, scenario.montecarlo.dt_s)
+    est = registry.build(scenario.filter.kind, scenario.filter.options())
+    check_process_input(
+        est, sum(process_input(i) for i in suite), 14 if scenario.filter.wind == "estimate" else 12
+    )
     aircraft(scenario.vehicle.params, **scenario.vehicle.overrides)
     c = scenario.city
     if c.preset is not None:
@@ -274,6 +279,7 @@ def build_model(
                 inst.meas_model(),
                 slots=cap.slots,
                 gated=math.isfinite(inst.gate_nis),
+                process_input=process_input(inst),
             )
         )
     x0 = np.asarray(scenario.vehicle.initial_state.as_list(scenario.guidance.alt_m), float)
@@ -311,6 +317,7 @@ def build_model(
         mode=mode,
         record_gain=record_gain,
         options=f.options(),
+        dt_s=dt,
     )
 
     def cast(a):

@@ -28,6 +28,7 @@ import xarray as xr
 
 from urbannav.digest import named_arrays_digest, text_digest
 from urbannav.errors import InputError
+from urbannav.filters import registry
 from urbannav.precision import scenario_dtype
 from urbannav.results import metrics
 from urbannav.results.store import _json_attrs, provenance
@@ -61,6 +62,9 @@ POINT_FIELDS = {
     "wind_std": ("time", "wind_axis_h"),
     "gate_tested": ("time", "sensor"),
     "gate_rejected": ("time", "sensor"),
+    "aux_estimate": ("time", "aux_state"),
+    "aux_std": ("time", "aux_state"),
+    "sensor_truth": ("time", "sensor_state"),
 }
 WIND_AXIS = ["w_N", "w_E", "w_D"]
 WIND_AXIS_H = ["w_N", "w_E"]
@@ -116,7 +120,28 @@ def point_fields(study: Study) -> tuple[str, ...]:
         if sec.enabled
     ):
         out += ["gate_tested", "gate_rejected"]
+    if aux_state_names(study):
+        out += ["aux_estimate", "aux_std"]
+    if sensor_state_names(study):
+        out.append("sensor_truth")
     return tuple(out)
+
+
+def aux_state_names(study: Study) -> list[str]:
+    """The point study's estimator states beyond the paper's 12 (the INS's IMU biases)."""
+    s = study.points[0].scenario
+    return list(registry.build(s.filter.kind, s.filter.options()).aux_state_names)
+
+
+def sensor_state_names(study: Study) -> list[str]:
+    """``<sensor>_<name>`` of the point study's sensors' recorded error processes (an IMU's
+    biases), as ``sim.closed_loop.sensor_truth_names``."""
+    s = study.points[0].scenario
+    return [
+        f"{inst.name}_{n}"
+        for inst in build_suite(s.sensors, s.montecarlo.dt_s)
+        for n in sensor_models.truth_names(inst)
+    ]
 
 
 def sensor_names(study: Study) -> list[str]:
@@ -176,6 +201,10 @@ def _coords(study: Study, n_time: int, dt_rec_s: float) -> dict[str, Any]:
             coords["wind_axis"] = WIND_AXIS
         if "wind_estimate" in fields:
             coords["wind_axis_h"] = WIND_AXIS_H
+        if "aux_estimate" in fields:
+            coords["aux_state"] = aux_state_names(study)
+        if "sensor_truth" in fields:
+            coords["sensor_state"] = sensor_state_names(study)
     return coords
 
 

@@ -36,6 +36,9 @@ POINT_FIELDS = (
     "wind_std",
     "gate_tested",
     "gate_rejected",
+    "aux_estimate",
+    "aux_std",
+    "sensor_truth",
 )
 
 

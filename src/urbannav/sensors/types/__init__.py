@@ -11,7 +11,8 @@ A catalogue type (``[types.NAME]`` in ``catalogue.toml``) names its model with `
 Models: ``table`` (Eq. 4 selection, noise by class: Tables 4-6, A1), ``optical_flow``
 (vision, Eqs. 5-6), ``range`` (ranges to fixed beacons, nonlinear), ``gnss`` (satellites,
 buildings, the receiver's fix or pseudoranges; issue 13), ``otdoa`` (LTE: Table 6 or OTDOA
-from the city's towers).
+from the city's towers), ``gnss_velocity`` (the ground velocity from Doppler range rates over
+the gnss type's sky; issue 32).
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ MODELS: dict[str, Any] = {
     "otdoa": "urbannav.sensors.types.lte_otdoa:MODEL",
     "baro": "urbannav.sensors.types.baro:MODEL",
     "magnetometer": "urbannav.sensors.types.magnetometer:MODEL",
+    "gnss_velocity": "urbannav.sensors.types.gnss_velocity:MODEL",
+    "inertial": "urbannav.sensors.types.inertial:MODEL",
 }
 
 

@@ -52,6 +52,12 @@ class SensorModel(abc.ABC):
     SCHEMA: ClassVar[dict[str, tuple[Any, Any]]] = {}
     FIELDS: ClassVar[tuple[str, ...]] = ()
     needs_city: ClassVar[bool] = False
+    #: the acquisition reads the truth's specific force (``Env.specific_force_b``, which the
+    #: engine then computes from the truth's motion: an IMU)
+    senses_specific_force: ClassVar[bool] = False
+    #: the samples are a process input (an estimator that is propagated by them, the INS,
+    #: takes them in ``predict``; the others do not fuse them): an IMU
+    process_input: ClassVar[bool] = False
 
     # ---- required ------------------------------------------------------------------------
 
@@ -124,6 +130,25 @@ class SensorModel(abc.ABC):
         """The state at this acquisition from the one at the previous acquisition,
         ``period_s`` (traced) earlier; ``key``: this acquisition's key of the state."""
         return state
+
+    def acquire_with_state(
+        self, inst, x_true, env, key, state_key, period_s, dtype, state, params, filter_params
+    ):
+        """The model's own acquisition with its error state: ``((z, filter_sigma, valid,
+        aux), state)`` at this acquisition, the state advanced for the next (``state_key``:
+        this acquisition's key of the state stream; ``period_s``: the sampling period), or
+        ``None`` for the standard path (:meth:`advance_state`, then Eq. 4 plus
+        :meth:`state_error`)."""
+        return None
+
+    def truth_names(self, inst) -> tuple[str, ...]:
+        """Names of the error process's values recorded beside the estimates (an IMU's
+        biases, which an INS estimates); ``()`` by default."""
+        return ()
+
+    def truth_values(self, inst, state):
+        """``(n,)`` the values of :meth:`truth_names` of ``state``."""
+        raise NotImplementedError
 
     def state_error(self, inst, state, x_true, env, dtype, params):
         """``(m,)``: what the state adds to ``h(x_true)`` (before the white noise)."""

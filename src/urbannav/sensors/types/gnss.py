@@ -55,8 +55,9 @@ own; with the availability false in every class (``"none"``: a study's shared su
 receiver computes nothing and records NaN diagnostics.
 
 Scenario keys (``[sensors.NAME]``, ``type = "gnss"``): ``constellations`` (``["gps"]``,
-``["galileo"]`` or both; default ``["gps"]``), ``almanac`` (a YUMA/SEM file instead of the
-nominal constellations; relative paths from the working directory), ``mask_deg`` (10),
+``["galileo"]`` or both; default ``["gps"]``), ``almanac`` (a YUMA/SEM almanac or a RINEX 2/3
+navigation file of GPS/Galileo broadcast ephemerides, :mod:`urbannav.gnss.navfile`, instead
+of the nominal constellations; relative paths from the working directory), ``mask_deg`` (10),
 ``nlos`` (``"exclude"``), ``coupling`` (``"loose"``), ``sigma_model`` (``"rtklib"``),
 ``max_sats`` (12), ``clock_sigma_m`` (100 m).
 """
@@ -66,7 +67,6 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Literal, NamedTuple
 
 import jax
@@ -78,10 +78,12 @@ from pydantic import Field
 from urbannav.digest import leaves_digest as digest
 from urbannav.errors import InputError
 from urbannav.gnss import coupling as _coupling
-from urbannav.gnss.almanac import combine, constellation, read_almanac
-from urbannav.gnss.frames import Origin, gps_week_tow, utc_to_gps_seconds
+from urbannav.gnss import shadow_fix as _sm
+from urbannav.gnss.almanac import combine, constellation
+from urbannav.gnss.frames import Origin, utc_to_gps_seconds
 from urbannav.gnss.gating import gate_at_prior
 from urbannav.gnss.gating import gate_threshold as sd_gate_threshold
+from urbannav.gnss.navfile import orbits_from_file
 from urbannav.gnss.nlos_prediction import MITIGATION_MODES, mitigate
 from urbannav.gnss.orbits import OrbitSet, orbit_set, sat_local
 from urbannav.gnss.raim import raim_fde, raim_tables
@@ -105,7 +107,7 @@ SCHEMA: dict[str, tuple[Any, Any]] = {  # fmt: skip
     ),
     "almanac": (
         str | None,
-        Field(None, description="gnss: a YUMA or SEM almanac file instead of the nominal slots"),
+        Field(None, description="gnss: a YUMA/SEM almanac or RINEX nav file (nominal: none)"),
     ),
     "mask_deg": (
         float | None,
@@ -159,6 +161,7 @@ SCHEMA: dict[str, tuple[Any, Any]] = {  # fmt: skip
             description="gnss: 3dma-weight's added NLOS 1-sigma (m), 30",
         ),
     ),
+    **_sm.SCHEMA,  # shadow_matching (urbannav.gnss.shadow_fix)
 }
 FIELDS: tuple[str, ...] = tuple(SCHEMA)
 STATES = ("x_N", "x_E", "h")
@@ -216,6 +219,7 @@ class GnssParams:
     raim: bool | None = None
     raim_p_fa: float = 1e-3
     raim_p_md: float = 1e-3
+    shadow_matching: bool | None = None  #: ``None``: none in the program; True / False traced
 
 
 class GnssOptions(NamedTuple):
@@ -235,6 +239,7 @@ class GnssOptions(NamedTuple):
     raim_tables: Any = None  #: :class:`urbannav.gnss.raim.RaimTables` (thresholds, p_bias)
     #: (), tight coupling's per-satellite gate on ``nu_i^2 / S_ii``: ``chi2.isf(raim_p_fa, 1)``
     raim_row_gate: Any = None
+    shadow: Any = None  #: bool (), shadow matching on (``urbannav.gnss.shadow_fix``)
 
 
 def traced_options(inst, dtype, filter: bool = False) -> GnssOptions:
@@ -266,6 +271,7 @@ def traced_options(inst, dtype, filter: bool = False) -> GnssOptions:
                 "raim_row_gate": jnp.asarray(sd_gate_threshold(p_fa=p.raim_p_fa), dtype),
             }
         ),
+        **_sm.options(p),
     )
 
 
@@ -277,8 +283,8 @@ def structure(inst):
     extra = dataclasses.replace(inst.extra, nlos="", coupling="", mask_deg=0.0, a_m=0.0,
                                 b_m=0.0, filter_a_m=0.0, filter_b_m=0.0,
                                 clock_sigma_m=0.0, nlos_mitigation=mit,
-                                nlos_sigma_m=0.0, raim=raim, raim_p_fa=0.0,
-                                raim_p_md=0.0)  # fmt: skip
+                                nlos_sigma_m=0.0, raim=raim, raim_p_fa=0.0, raim_p_md=0.0,
+                                shadow_matching=_sm.structure(inst.extra))  # fmt: skip
     return dataclasses.replace(inst, extra=extra)
 
 
@@ -333,6 +339,7 @@ def configure(cfg, d, rate_hz: float, prefix: str) -> Resolved:
         raim=cfg.raim,
         raim_p_fa=1e-3 if cfg.raim_p_fa is None else float(cfg.raim_p_fa),
         raim_p_md=1e-3 if cfg.raim_p_md is None else float(cfg.raim_p_md),
+        shadow_matching=cfg.shadow_matching,
     )
     ones = nested([np.ones((3, 3))] * rows(p.max_sats))
     return Resolved(STATES, POS, ones, ones, p)
@@ -344,21 +351,13 @@ def resolve(inst, city, site=None):
         raise ValueError(f"sensor {inst.name}: a gnss sensor needs the site (origin, epoch)")
     p: GnssParams = inst.extra
     t_gps = utc_to_gps_seconds(site.epoch, field="montecarlo.epoch")
-    if p.almanac is not None:
-        path = Path(p.almanac)
-        if not path.is_file():
-            raise InputError("almanac file not found", field=f"sensors.{inst.name}.almanac",
-                             value=p.almanac)  # fmt: skip
-        try:
-            alm = read_almanac(path, near_week=gps_week_tow(t_gps)[0])
-            orb = orbit_set(alm, t_gps, file=str(path), dtype=None)
-        except InputError as ex:
-            raise InputError(ex.message, field=f"sensors.{inst.name}.almanac: {ex.field}",
-                             file=ex.file or str(path), value=ex.value) from None  # fmt: skip
+    if p.almanac is not None:  # a YUMA/SEM almanac or a RINEX navigation file (by content)
+        orb = orbits_from_file(p.almanac, t_gps, field=f"sensors.{inst.name}.almanac")
     else:
         alm = combine(*[constellation(c, site.epoch) for c in p.constellations])
         orb = orbit_set(alm, t_gps, dtype=None)
     scene = scene_from_city(city, dtype=None)
+    _sm.check(p, scene, f"sensors.{inst.name}")  # tight coupling, no buildings: refused
     bound = Bound(scene, orb, site.origin, float(site.dt_s), site.epoch, digest(scene, orb))
     # one row per channel, at most as many as there are satellites (at least loose's 3)
     ones = nested([np.ones((3, 3))] * rows(p.max_sats, int(orb.a_m.shape[0])))
@@ -459,15 +458,16 @@ def _acquire(inst, x_true, env, key, k, dtype, params, filter_params, prior=None
         used, mitigated = rec, ()
         if p.nlos_mitigation is not None:  # static: the receiver predicts from the prior
             used, sig_f, mitigated = _mitigate(inst, sat, rec, nlos, sig_f, o, prior, dtype)
+        sm = _sm.prepare(inst, pos, k, key, prior, o, dtype)  # shadow matching (no key: none)
 
         def loose():
             if p.raim is None:  # static: no RAIM in the program
                 fix = wls_fix(sat, y, sig_f, used, reduced=True)
-                return _coupling.loose_rows(fix, sat, m), ()
+                return _coupling.loose_rows(_sm.apply(fix, sm), sat, m), ()
             # RAIM FDE (urbannav.gnss.raim): with o.raim False nothing is excluded and the
             # fix is the plain WLS one; a failed final test makes the fix invalid
             res = raim_fde(sat, y, sig_f, used, o.raim_tables, reduced=True, enabled=o.raim)
-            rows = _coupling.loose_rows(res.fix, sat, m)
+            rows = _coupling.loose_rows(_sm.apply(res.fix, sm), sat, m)
             bad = o.raim & res.flagged
             rows = (rows[0], rows[1], rows[2] & ~bad, rows[3])
             stats = (jnp.sum(res.excluded).astype(dtype), res.flagged.astype(dtype),
@@ -486,7 +486,7 @@ def _acquire(inst, x_true, env, key, k, dtype, params, filter_params, prior=None
         (z, ones, valid, aux), raim_stats = jax.lax.cond(o.tight, tight, loose)
         out = (z.astype(dtype), ones.astype(dtype), valid & table_ok,
                aux._replace(sat_m=aux.sat_m.astype(dtype), L_inv=aux.L_inv.astype(dtype)))  # fmt: skip
-        return out, (*_diagnostics_of(sky, o, dtype), *mitigated, *raim_stats)
+        return out, (*_diagnostics_of(sky, o, dtype), *mitigated, *raim_stats, *sm.diagnostics)
 
     def off():
         aux = _coupling.GnssAux(jnp.full((m, 3), 2.0e7, dtype), jnp.asarray(0, jnp.int32),
@@ -519,7 +519,7 @@ def diagnostic_names(inst) -> tuple[str, ...]:
         out = out + MITIGATION_DIAGNOSTICS
     if inst.extra.raim is not None:
         out = out + RAIM_DIAGNOSTICS
-    return out
+    return out + _sm.names(inst.extra)
 
 
 def _nan_diagnostics(dtype, n: int = len(DIAGNOSTICS)):
@@ -592,7 +592,8 @@ class GnssModel(SensorModel):
         """With ``nlos_mitigation`` set (any of its values, so that a study over them shares
         one program): the filter's prior for the 3DMA prediction (:func:`_mitigate`); with
         ``raim`` set: for tight coupling's per-satellite gates (:func:`_gate_rows`)."""
-        return inst.extra.nlos_mitigation is not None or inst.extra.raim is not None
+        e = inst.extra
+        return e.nlos_mitigation is not None or e.raim is not None or e.shadow_matching is not None
 
 
 MODEL = GnssModel()
