@@ -49,6 +49,8 @@ def test_bench_json_has_every_figure(bench):
     assert _positive(bench["ours_ins_run_steps_per_s"])
     ratio = bench["ours_ins_run_steps_per_s"] / bench["ours_ekf_run_steps_per_s"]
     assert bench["ratio_ins_ekf"] == pytest.approx(ratio, rel=1e-12)
+    same = bench["ours_ins_run_steps_per_s"] / bench["ekf_with_imu"]["run_steps_per_s"]
+    assert bench["ratio_ins_ekf_same_truth"] == pytest.approx(same, rel=1e-12)
     peer_keys = (
         "filterpy_particle_steps_per_s",
         "stonesoup_particle_steps_per_s",

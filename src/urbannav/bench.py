@@ -279,9 +279,17 @@ def run_bench(
     ins = bench_ours(
         "ins", runs=ekf_runs, particles=particles, steps=steps, reps=reps, extra=INS_SETS
     )
+    # the EKF on the INS's flight and sensors: the same truth (its IMU simulated, a process
+    # input the EKF does not fuse), the AHRS kept (the model-based filter's attitude sensor), so
+    # that the ratio to the INS is of the filters' costs
+    ekf_imu = bench_ours(
+        "ekf", runs=ekf_runs, particles=particles, steps=steps, reps=reps, extra=INS_SETS[:1]
+    )
     out["enkf"] = enkf
     out["ekf"] = ekf
     out["ins"] = ins
+    out["ekf_with_imu"] = ekf_imu
+    out["ratio_ins_ekf_same_truth"] = ins["run_steps_per_s"] / ekf_imu["run_steps_per_s"]
     out["ours_enkf_particle_steps_per_s"] = enkf["particle_steps_per_s"]
     out["ours_ekf_run_steps_per_s"] = ekf["run_steps_per_s"]
     out["ours_ins_run_steps_per_s"] = ins["run_steps_per_s"]

@@ -112,7 +112,8 @@ def register(app: typer.Typer) -> None:
         c.print(f"ours EKF:  {res['ours_ekf_run_steps_per_s']:.3g} run-steps/s")
         c.print(
             f"ours INS:  {res['ours_ins_run_steps_per_s']:.3g} run-steps/s "
-            f"(x{res['ratio_ins_ekf']:.2f} of the EKF's)"
+            f"(x{res['ratio_ins_ekf']:.2f} of the EKF's; x{res['ratio_ins_ekf_same_truth']:.2f} "
+            "of the EKF's with the IMU simulated in the truth too)"
         )
         if "turbulence_time_ratio" in res:
             c.print(
