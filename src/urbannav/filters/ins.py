@@ -30,7 +30,8 @@ on the augmented error ``[dx_c, dx_s0, ...]``::
     nu = z - h(x_b),  S = H P H^T + R,  K = P H^T S^-1,  dx = K nu,
     P+ = (I - K H) P (I - K H)^T + K R K^T,  nis = nu^T S^-1 nu
 
-then every block's estimate is injected into its nominal (current and clones) and the error
+(for a diagonal ``R``, the engine's sensors, as sequential scalar rows:
+:func:`urbannav.ins.filter.sequential_update`, equal in exact arithmetic), then every block's estimate is injected into its nominal (current and clones) and the error
 reset (``P <- G_r P G_r^T``, ``G_r`` block-diagonal of :func:`~urbannav.ins.error_state.
 reset_jacobian`). Delayed measurements are fused against a clone of the nominal and its error
 taken at their acquisition (stochastic cloning, Sec. III.E, as the other estimators): a clone
@@ -53,7 +54,6 @@ from typing import Any, Literal, NamedTuple
 
 import jax
 import jax.numpy as jnp
-import jax.scipy.linalg
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
