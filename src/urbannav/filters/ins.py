@@ -207,8 +207,9 @@ class INS(Estimator):
             [p.accel.turn_on_sigma**2 + p.accel.gm_sigma**2 + _gravity_term(p, z[:3]),
              p.gyro.turn_on_sigma**2 + p.gyro.gm_sigma**2]
         )  # fmt: skip
-        P_first = core.P.at[9:15, 9:15].set(jnp.diag(b_var).astype(dtype))
-        core = core._replace(P=jnp.where(core.primed, core.P, P_first))
+        # (only the 6 x 6 block differs: select it, not the whole augmented covariance)
+        blk = jnp.where(core.primed, core.P[9:15, 9:15], jnp.diag(b_var).astype(dtype))
+        core = core._replace(P=core.P.at[9:15, 9:15].set(blk))
         core = insf.predict(core, z[:3], z[3:6], p, dt, self.exact)
         psi_q = me.quat_to_euler(core.nominal.nav.q_nb)[2]
         new = state._replace(
