@@ -1,6 +1,7 @@
 """Test configuration: float64 everywhere, as the conventions ask."""
 
 import atexit
+import gc
 import os
 import shutil
 import tempfile
@@ -46,3 +47,45 @@ def runners():
     """Compiled closed loops shared by every test of the session (same structure -> one
     compile); tests/sim/conftest.py keeps its own for the engine tests."""
     return RunnerCache()
+
+
+def _memory_maps() -> int:
+    """The number of memory mappings of this process (0 where ``/proc`` has none)."""
+    try:
+        with open("/proc/self/maps", "rb") as f:
+            return sum(1 for _ in f)
+    except OSError:
+        return 0
+
+
+def _map_limit() -> int:
+    """The kernel's limit on one process's memory mappings (``vm.max_map_count``)."""
+    try:
+        with open("/proc/sys/vm/max_map_count") as f:
+            return int(f.read())
+    except (OSError, ValueError):
+        return 65530
+
+
+@pytest.fixture(autouse=True)
+def _release_compiled_programs():
+    """Drop JAX's in-memory compiled programs after a test once this process holds more than
+    half the kernel's memory mappings.
+
+    Every program XLA's CPU backend compiles maps its code into the process (about 6 mappings
+    for a small function, more for a closed loop), and they stay until the program is dropped.
+    A pytest-xdist worker that runs half the suite compiles thousands of programs: measured on
+    the 2-core VM, each worker passed 15,000 mappings within 6 minutes of the suite, and
+    ``vm.max_map_count`` is 65,530 there; past it an mmap fails inside XLA and the worker dies
+    with a segmentation fault and no Python traceback ("node down: Not properly terminated",
+    seen in CI and in four local runs, each time late in the run). ``jax.clear_caches()``
+    releases them (measured: 300 small programs, 1,858 mappings, all released). The programs
+    are compiled again where a later test needs one, through the session's persistent cache,
+    so this is done only when needed. Counting the mappings costs a few milliseconds a test.
+    One test can still pass the limit alone: ``tests/gnss/test_nlos_mitigation.py`` once
+    held 34,000 mappings in one test by calling the acquisition eagerly (each call compiled
+    its ``lax.cond``s again); it is jitted now, and a test should be."""
+    yield
+    if _memory_maps() > _map_limit() // 2:
+        jax.clear_caches()
+        gc.collect()

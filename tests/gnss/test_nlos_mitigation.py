@@ -35,12 +35,24 @@ def _inst(city, **kw):
     return build_suite([cfg], DT, city=city, site=Site(DEFAULT_ORIGIN, DEFAULT_EPOCH, DT))["gnss"]
 
 
-def _acquire(inst, x, k, prior=None, seed=3):
+def _acquirer(inst, seed=3):
+    """The engine's acquisition of ``inst`` as one jitted program of ``(x, k, prior)``: called
+    eagerly, each of its ``lax.cond``s would compile programs again at every call (one call
+    loop of this file's first test held 34,000 memory mappings of compiled code that way)."""
     env = smodels.make_env(3, 1)
-    key = jax.random.PRNGKey(seed)
-    out, diag = smodels.acquire_diagnostics(inst, x, env, key, k, jnp.float64, prior=prior)
     names = smodels.diagnostic_names(inst)
-    return out, dict(zip(names, (float(v) for v in diag), strict=True))
+
+    @jax.jit
+    def one(x, k, prior):
+        key = jax.random.PRNGKey(seed)
+        out, diag = smodels.acquire_diagnostics(inst, x, env, key, k, jnp.float64, prior=prior)
+        return out, jnp.stack(diag)
+
+    def acquire(x, k, prior=None):
+        out, diag = one(x, jnp.int32(k), prior)
+        return out, dict(zip(names, (float(v) for v in diag), strict=True))
+
+    return acquire
 
 
 def _canyon_points():
@@ -50,30 +62,29 @@ def _canyon_points():
 
 def test_zero_error_prior_excludes_exactly_the_nlos_satellites():
     city = generate.preset("high-canyon")
-    excl = _inst(city, nlos_mitigation="3dma-exclude")
-    weight = _inst(city, nlos_mitigation="3dma-weight")
-    none = _inst(city, nlos_mitigation="none")
-    plain = _inst(city)
-    assert smodels.diagnostic_names(plain) == smodels.diagnostic_names(none)[:-2]
+    insts = {k: _inst(city, nlos_mitigation=k) for k in ("3dma-exclude", "3dma-weight", "none")}
+    assert smodels.diagnostic_names(_inst(city)) == smodels.diagnostic_names(insts["none"])[:-2]
+    excl, weight, none = (_acquirer(i) for i in insts.values())
+    plain = _acquirer(_inst(city))
     total_nlos = 0
     for n, e, h, k in _canyon_points():
         x = jnp.zeros(12).at[0].set(n).at[1].set(e).at[2].set(h).at[3].set(20.0)
         prior = (x, jnp.zeros((12, 12)))
-        _, d = _acquire(excl, x, k, prior)
+        _, d = excl(x, k, prior)
         assert d["mitigated_nlos"] == d["sats_nlos"] and d["mitigated_los"] == 0.0, (n, e, k, d)
         total_nlos += d["sats_nlos"]
-        _, dw = _acquire(weight, x, k, prior)
+        _, dw = weight(x, k, prior)
         assert dw["mitigated_nlos"] == d["sats_nlos"] and dw["mitigated_los"] == 0.0
         # "none" predicts nothing away: the same measurement as the receiver without the key
-        out_n, dn = _acquire(none, x, k, prior)
-        out_p, dp = _acquire(plain, x, k)
+        out_n, dn = none(x, k, prior)
+        out_p, dp = plain(x, k)
         assert dn["mitigated_nlos"] == 0.0 and dn["mitigated_los"] == 0.0
         for a, b in zip(jax.tree_util.tree_leaves(out_n), jax.tree_util.tree_leaves(out_p),
                         strict=True):  # fmt: skip
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
         # weighting inflates the reported covariance of the fix (loose: R = L L^T)
         if d["sats_nlos"] > 0 and d["fix"] == 1.0:
-            Lw = np.linalg.inv(np.asarray(_acquire(weight, x, k, prior)[0][3].L_inv))[:3, :3]
+            Lw = np.linalg.inv(np.asarray(weight(x, k, prior)[0][3].L_inv))[:3, :3]
             Ln = np.linalg.inv(np.asarray(out_n[3].L_inv))[:3, :3]
             assert np.trace(Lw @ Lw.T) > np.trace(Ln @ Ln.T)
     assert total_nlos >= 3  # the canyon does reflect signals at these points

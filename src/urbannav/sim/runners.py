@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
 
@@ -70,16 +71,31 @@ def structure_key(model: Model) -> tuple:
     )
 
 
+#: runners a :class:`RunnerCache` keeps by default: the XLA CPU backend maps each compiled closed
+#: loop's code into the process (800-1,700 memory mappings per program, measured on the
+#: paper's scenarios), and Linux's ``vm.max_map_count`` (65,530 by default) is a hard limit,
+#: past which the process dies with a segmentation fault inside XLA; 16 programs stay under
+#: 30,000.
+MAX_RUNNERS = 16
+
+
 class RunnerCache:
     """Compiled runners by :func:`structure_key` (an explicit object, not module state).
 
     ``store``: a :class:`~urbannav.cache.programs.ProgramStore` to take compiled programs
     from and put them in (another process then neither traces nor compiles them); by default
     the one ``$URBANNAV_PROGRAM_DIR`` names (the command line enables it), else none. ``False``:
-    none, whatever the environment."""
+    none, whatever the environment. ``max_runners``: the least recently used runner is dropped
+    (its compiled programs released) when a new structure would make more (see
+    :data:`MAX_RUNNERS`); a dropped structure is compiled again when it comes back."""
 
-    def __init__(self, store: ProgramStore | None | bool = None) -> None:
-        self._runners: dict[tuple, Callable] = {}
+    def __init__(
+        self, store: ProgramStore | None | bool = None, max_runners: int = MAX_RUNNERS
+    ) -> None:
+        if max_runners < 1:
+            raise ValueError(f"max_runners must be at least 1, not {max_runners}")
+        self._runners: OrderedDict[tuple, Callable] = OrderedDict()
+        self.max_runners = int(max_runners)
         if store is None:
             store = ProgramStore.from_environment()
         self.store: ProgramStore | None = store if isinstance(store, ProgramStore) else None
@@ -87,18 +103,22 @@ class RunnerCache:
     def get(self, model: Model, *, record_gain: bool = False) -> Callable:
         """The runner of ``model``'s structure (``record_gain``: the Appendix B variant)."""
         key = (structure_key(model), bool(record_gain))
-        if key not in self._runners:
-            jitted = make_chunk_runner(model, record_gain=record_gain)
-            runner: Callable = jitted
-            if self.store is not None:
-                try:
-                    digest = stable_digest(key)
-                except UnstableKey:  # compiled the usual way, nothing stored
-                    digest = None
-                if digest is not None:
-                    runner = StoredRunner(jitted, digest, self.store)
-            self._runners[key] = runner
-        return self._runners[key]
+        if key in self._runners:
+            self._runners.move_to_end(key)
+            return self._runners[key]
+        jitted = make_chunk_runner(model, record_gain=record_gain)
+        runner: Callable = jitted
+        if self.store is not None:
+            try:
+                digest = stable_digest(key)
+            except UnstableKey:  # compiled the usual way, nothing stored
+                digest = None
+            if digest is not None:
+                runner = StoredRunner(jitted, digest, self.store)
+        self._runners[key] = runner
+        while len(self._runners) > self.max_runners:
+            self._runners.popitem(last=False)
+        return runner
 
     def __len__(self) -> int:
         return len(self._runners)
