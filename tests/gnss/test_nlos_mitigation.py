@@ -4,9 +4,10 @@
 Independent truth: at a prior with zero error and zero covariance the prediction is the truth's
 own visibility (the receiver's ``sats_nlos`` diagnostic, computed by the truth's ray tests), so
 ``3dma-exclude`` takes out exactly the NLOS satellites and no LOS one; ``none`` is bit for bit
-the receiver without the key; in the closed loop on the canyon example with reflections the
-excluding receiver's horizontal RMS is within 20 % of a receiver that never receives an NLOS
-signal (``nlos = "exclude"``), and the unmitigated one's is not.
+the receiver without the key; in the closed loop on the canyon example with reflections (the
+truth carrying the filter's Q, so that the filter's model is the truth's) the excluding
+receiver keeps the EKF's NEES in its 95 % band and its RMS within 20 % of a receiver that
+never receives an NLOS signal (``nlos = "exclude"``), and the unmitigated one does neither.
 """
 
 from __future__ import annotations
@@ -109,16 +110,25 @@ def test_bad_mitigation_settings_name_the_field():
 
 
 def test_exclusion_in_the_closed_loop_shares_one_program(runners):
-    """Canyon example with reflections, 8 runs of 10 s: horizontal RMS over t >= 3 s of the
-    excluding receiver within 20 % of a receiver that never receives NLOS signals, the
-    unmitigated one above; all three (and 3dma-weight) are one compiled structure."""
+    """Canyon example with reflections, 8 runs of 10 s, the filter's model made the truth's
+    (``vehicle.truth_process_noise = true``: the truth carries the EKF's Q, so that a NEES
+    band judges the GNSS and not the paper's Q tuning). Issue 33's closed-loop check: the
+    excluding receiver keeps the EKF's 12-state NEES (mean over the runs) inside its 95 % band
+    for at least 90 % of the recorded times and its final horizontal RMS within 20 % of a
+    receiver that never receives NLOS signals (measured: 97 % and +9 %); the unmitigated one
+    (the planted defect: the mitigation switched off) fails both (34 %, +77 %). Also the
+    time-RMS over t >= 3 s within 20 %, the unmitigated one above; all four settings (and
+    3dma-weight) are one compiled structure."""
     from urbannav.config import load_scenario
+    from urbannav.results.metrics import nees_band
     from urbannav.sim.runners import structure_key
     from urbannav.sim.setup import build_model
     from urbannav.sweeps.point import run_study
 
     path = ROOT / "scenarios" / "examples" / "gnss_canyon.toml"
-    base = ["montecarlo.duration_s=10", "montecarlo.runs=8", "output.record_every_steps=10"]
+    runs = 8
+    base = ["montecarlo.duration_s=10", f"montecarlo.runs={runs}", "output.record_every_steps=10",
+            "vehicle.truth_process_noise=true"]  # fmt: skip
     cases = {
         "los_only": ["sensors.gnss.nlos=exclude", "sensors.gnss.nlos_mitigation=none"],
         "reflect": ["sensors.gnss.nlos_mitigation=none"],
@@ -129,14 +139,20 @@ def test_exclusion_in_the_closed_loop_shares_one_program(runners):
     keys = {structure_key(build_model(s)) for s in (*sc.values(), weight)}
     assert len(keys) == 1
     assert structure_key(build_model(load_scenario(path, base))) not in keys  # unset: another
-    rms = {}
+    lo, hi = nees_band(runs)
+    rms, final, in_band = {}, {}, {}
     for name, s in sc.items():
         ds = run_study(s, cache=runners)
         e = ds.estimate.values - ds.truth.values
         late = ds.time.values >= 3.0
         rms[name] = float(np.sqrt(np.mean(e[:, late, 0] ** 2 + e[:, late, 1] ** 2)))
+        final[name] = float(np.sqrt(np.mean(e[:, -1, 0] ** 2 + e[:, -1, 1] ** 2)))
+        nees_t = np.mean(ds.nees.values, axis=0)
+        in_band[name] = float(np.mean((nees_t >= lo) & (nees_t <= hi)))
         if name == "3dma":
             assert np.nanmean(ds.gnss_mitigated_nlos.values) > 1.0  # it did take some out
+    assert in_band["3dma"] >= 0.9 and in_band["reflect"] < 0.9, in_band
+    assert final["3dma"] < 1.2 * final["los_only"] < final["reflect"], final
     assert rms["3dma"] < 1.2 * rms["los_only"], rms
     assert rms["reflect"] > 1.2 * rms["los_only"], rms
 
