@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import urbannav.city.routing as routing
@@ -67,3 +68,39 @@ def test_world_route_equals_a_fresh_plan_with_the_flown_distance(counts):
     assert again.route.length_m == world.route.route.length_m
     a, b = again.route.sample(1.0), world.route.route.sample(1.0)
     assert a.shape == b.shape and (a == b).all()
+
+
+def test_a_study_builds_each_city_and_route_once(counts, tmp_path):
+    """``sweeps.study`` checks every point through one ``WorldCache``: a study whose points
+    differ only in what neither the city nor the route reads (here the filter and a sensor's
+    rate) builds one city and plans one route; a point that changes the route (the bank
+    limit, hence the turns' radius) plans its own. Each point's scenario is the one it gets without the cache."""
+    from urbannav.sweeps import load_study
+
+    p = tmp_path / "study.toml"
+    p.write_text(
+        f'name = "worlds"\nbase = "{ROUTE.as_posix()}"\nruns = 1\n'
+        '[[axes]]\nname = "filter"\npath = "filter.kind"\nvalues = ["ekf", "ukf"]\n'
+        '[[axes]]\nname = "ads"\npath = "sensors.ads.rate_hz"\nvalues = [50.0, 25.0]\n'
+    )
+    st = load_study(p)
+    assert len(st.points) == 4
+    assert counts == {"route": 1, "city": 1}
+    for pt in st.points:  # the same scenario as a check without the cache
+        sets = [
+            f"filter.kind={pt.scenario.filter.kind}",
+            f"sensors.ads.rate_hz={pt.scenario.sensors['ads'].rate_hz}",
+            "montecarlo.runs=1",
+        ]
+        alone = check_scenario(load_scenario(ROUTE, sets), str(ROUTE.parent)).scenario
+        assert alone.model_dump() == pt.scenario.model_dump()
+    counts.update(route=0, city=0)
+    p.write_text(
+        f'name = "worlds"\nbase = "{ROUTE.as_posix()}"\nruns = 1\n'
+        'set = ["montecarlo.duration_s=20"]\n'
+        '[[axes]]\nname = "bank"\npath = "guidance.bank_max_deg"\nvalues = [40.0, 50.0]\n'
+    )
+    st = load_study(p)
+    assert counts == {"route": 2, "city": 1}  # same distance flown, another turn radius
+    r = [check_scenario(pt.scenario, str(ROUTE.parent)).route for pt in st.points]
+    assert not np.array_equal(r[0].polyline, r[1].polyline) or r[0].route != r[1].route

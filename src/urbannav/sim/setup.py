@@ -32,7 +32,7 @@ from urbannav.sensors.schedule import capacity as sched_capacity
 from urbannav.sensors.suite import build_suite, needs_city
 from urbannav.sim import streams
 from urbannav.sim.fusion import Filter, FusedSensor, check_process_input, make_filter
-from urbannav.sim.world import World, build_city, prepare
+from urbannav.sim.world import World, WorldCache, build_city, prepare
 from urbannav.states import N_STATES, STATE_NAMES
 from urbannav.vehicle import guidance, integrate, linearise
 from urbannav.vehicle.dispersion import dispersion_arrays
@@ -142,7 +142,11 @@ def process_noise(scenario: Scenario) -> np.ndarray:
 
 
 def check_scenario(
-    scenario: Scenario, base_dir: str | None = None, *, world: World | None = None
+    scenario: Scenario,
+    base_dir: str | None = None,
+    *,
+    world: World | None = None,
+    worlds: WorldCache | None = None,
 ) -> World:
     """Checks beyond the schema that need the subpackages (cheap; no trim, no compile):
     the sensor suite builds (noise keys, whole steps), the aircraft parameter set and overrides
@@ -152,7 +156,9 @@ def check_scenario(
     ``world`` as already prepared; a scenario whose checks need no city, a preset or a loaded
     city flown on a paper profile, gets a world without one) and what needs it (the record grid
     divides the steps; sensors bound to the city, e.g. range beacons on its antennas). Returns
-    the world, whose ``scenario`` the caller goes on with. Raises :class:`InputError` naming the field."""
+    the world, whose ``scenario`` the caller goes on with. ``worlds``: the cities and routes
+    of a study's points, shared (:class:`~urbannav.sim.world.WorldCache`). Raises
+    :class:`InputError` naming the field."""
 
     suite = build_suite(scenario.sensors, scenario.montecarlo.dt_s)
     est = registry.build(scenario.filter.kind, scenario.filter.options())
@@ -176,7 +182,11 @@ def check_scenario(
         needed = (
             scenario.guidance.profile == "route" or needs_city(suite) or c.generator is not None
         )
-        world = prepare(scenario, base_dir) if needed else World(scenario, None, None, base_dir)
+        world = (
+            prepare(scenario, base_dir, cache=worlds)
+            if needed
+            else World(scenario, None, None, base_dir)
+        )
     scenario = world.scenario
     rec = scenario.output.record_every_steps
     if scenario.n_steps % rec:

@@ -79,19 +79,72 @@ def duration_of_route(scenario: Scenario, route_s: float) -> float:
     return round(n_rec * rec, 9)
 
 
-def prepare(scenario: Scenario, base_dir: str | None = None, *, city: Any = None) -> World:
+class WorldCache:
+    """Cities and planned routes by what they are made from, for the scenarios of one study
+    (an explicit object, not module state): a study's points mostly differ in fields that
+    neither the city nor the route reads (a sensor's noise, the filter), and each point's
+    checks would otherwise build its city and plan its route again (measured: 88 points of
+    ``studies/gnss_defences.toml``, 44 on a Helsinki street route, 95 s of ``urbannav sweep
+    --check``, 90 s of it cities and routes). A city is keyed by its ``[city]`` section and
+    folder; a route by that, the ``[guidance]`` section, the aircraft and the distance
+    flown. Neither is changed after it is made (nothing in the package assigns to a
+    ``City`` or a ``CityRoute``), so a point may get the same object another point got."""
+
+    def __init__(self) -> None:
+        self._cities: dict[str, Any] = {}
+        self._routes: dict[str, CityRoute] = {}
+
+    @staticmethod
+    def _city_key(scenario: Scenario, base_dir: str | None) -> str:
+        return repr((sorted(city_spec(scenario).items()), base_dir))
+
+    def city(self, scenario: Scenario, base_dir: str | None) -> City:
+        key = self._city_key(scenario, base_dir)
+        if key not in self._cities:
+            self._cities[key] = build_city(scenario, base_dir)
+        return self._cities[key]
+
+    def route(self, scenario: Scenario, base_dir, city, params, flight_m) -> CityRoute:
+        v = scenario.vehicle
+        key = repr((
+            self._city_key(scenario, base_dir),
+            scenario.guidance.model_dump_json(),
+            v.params,
+            sorted(v.overrides.items()),
+            flight_m,
+        ))  # fmt: skip
+        if key not in self._routes:
+            self._routes[key] = route_in_city(
+                scenario.guidance, city, params, osm_path=osm_path_of(scenario), flight_m=flight_m
+            )
+        return self._routes[key]
+
+
+def prepare(
+    scenario: Scenario,
+    base_dir: str | None = None,
+    *,
+    city: Any = None,
+    cache: WorldCache | None = None,
+) -> World:
     """The scenario's :class:`World`: its city (built, or ``city`` as given), and for a route
     scenario its route planned and checked once in that city, the default duration filled in
     where ``montecarlo.duration_s`` is unset (:func:`duration_of_route`; the straight past the
     route's end is checked for a given duration), and the start on the route checked
-    (:func:`urbannav.city.routing.check_start`). Raises :class:`InputError` naming the field."""
-    city = build_city(scenario, base_dir) if city is None else city
+    (:func:`urbannav.city.routing.check_start`). ``cache``: take the city and the route from
+    it where another scenario made them (:class:`WorldCache`). Raises :class:`InputError`
+    naming the field."""
+    if city is None:
+        city = build_city(scenario, base_dir) if cache is None else cache.city(scenario, base_dir)
     if scenario.guidance.profile != "route":
         return World(scenario, city, None, base_dir)  # only a route's duration is unset
     params = aircraft(scenario.vehicle.params, **scenario.vehicle.overrides)
     g = scenario.guidance
     flight_m = None if scenario.duration_unset else scenario.montecarlo.duration_s * g.airspeed_mps
-    cr = route_in_city(g, city, params, osm_path=osm_path_of(scenario), flight_m=flight_m)
+    if cache is None:
+        cr = route_in_city(g, city, params, osm_path=osm_path_of(scenario), flight_m=flight_m)
+    else:
+        cr = cache.route(scenario, base_dir, city, params, flight_m)
     if scenario.duration_unset:
         data = scenario_to_dict(scenario)
         data.setdefault("montecarlo", {})["duration_s"] = duration_of_route(

@@ -51,6 +51,7 @@ from urbannav.config import (
 )
 from urbannav.errors import InputError
 from urbannav.sim.setup import check_scenario
+from urbannav.sim.world import WorldCache
 from urbannav.sweeps.share import share_suites
 
 AxisValue = bool | int | float | str
@@ -294,6 +295,7 @@ def study_from_dict(
         return base_cache[path]
 
     points: list[Point] = []
+    worlds = WorldCache()  # the points' cities and routes, each made once
     ranges = [range(len(a.values)) for a in spec.axes]
     for idx in itertools.product(*ranges):
         labels: dict[str, Any] = {}
@@ -317,7 +319,9 @@ def study_from_dict(
         try:
             raw = apply_sets(base_of(base_path), [*spec.set, *sets, *mc])
             _check_paths_exist(base_of(base_path), sets)
-            s = check_scenario(scenario_from_dict(raw), str(base_path.parent)).scenario
+            s = check_scenario(
+                scenario_from_dict(raw), str(base_path.parent), worlds=worlds
+            ).scenario
         except InputError as err:
             raise InputError(
                 err.message,
