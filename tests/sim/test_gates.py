@@ -181,3 +181,39 @@ def test_engine_records_the_gate_and_shares_one_program(runners):
     assert structure_key(build_model(s2)) == structure_key(build_model(s))
     assert structure_key(build_model(s0)) != structure_key(build_model(s))
     assert build_model(s0).arrays.gates is None
+
+
+def test_a_sweep_stores_each_gated_sensors_counts(runners, tmp_path):
+    """A sweep keeps a gated sensor's counts as ``<sensor>_gate_tested`` and
+    ``<sensor>_gate_rejected`` (axes, run, time), equal to what each point records alone (the
+    point run's ``gate_tested`` / ``gate_rejected`` at that sensor), on the engine's path
+    (``urbannav.sweep`` -> tasks -> runner); an ungated sensor has none."""
+    import urbannav
+    from urbannav.config import load_scenario
+    from urbannav.sweeps.point import run_study
+
+    path = ROOT / "scenarios" / "paper" / "test1.toml"
+    base = ["montecarlo.duration_s=3", "output.record_every_steps=50"]
+    values = [0.3, 0.9]
+    study = {
+        "name": "gates",
+        "base": str(path),
+        "runs": 2,
+        "set": base,
+        "axes": [{"name": "alpha", "path": "sensors.gps.gate_probability", "values": values}],
+    }
+    ds = urbannav.sweep(study, out_dir=tmp_path / "sweep")
+    assert "ahrs_gate_tested" not in ds and "gate_tested" not in ds
+    rejected_any = 0
+    for i, a in enumerate(values):
+        alone = run_study(
+            load_scenario(path, [*base, "montecarlo.runs=2", f"sensors.gps.gate_probability={a}"]),
+            cache=runners,
+        )
+        gps = list(alone.sensor.values).index("gps")
+        for c in ("tested", "rejected"):
+            np.testing.assert_array_equal(
+                ds[f"gps_gate_{c}"].values[i], alone[f"gate_{c}"].values[:, :, gps], err_msg=c
+            )
+        rejected_any += int(alone.gate_rejected.values[:, -1, gps].sum())
+    assert rejected_any > 0  # the gates did reject something: the counts are not all zero

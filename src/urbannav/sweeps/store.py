@@ -39,7 +39,7 @@ from urbannav.sim.dataset import to_dataset
 from urbannav.sim.montecarlo import MICRO_BATCH, chunk_bounds
 from urbannav.states import STATE_NAMES
 from urbannav.sweeps.study import Study
-from urbannav.sweeps.tasks import RUN_FIELDS
+from urbannav.sweeps.tasks import RUN_FIELDS, gated_sensors
 
 ZARR_NAME = "result.zarr"
 TASKS_LOG = "tasks.jsonl"
@@ -66,6 +66,8 @@ POINT_FIELDS = {
     "aux_std": ("time", "aux_state"),
     "sensor_truth": ("time", "sensor_state"),
 }
+#: a gated sensor's counts in a sweep: ``<sensor>_gate_tested``, ``<sensor>_gate_rejected``
+GATE_COUNTS = ("tested", "rejected")
 WIND_AXIS = ["w_N", "w_E", "w_D"]
 WIND_AXIS_H = ["w_N", "w_E"]
 
@@ -156,13 +158,20 @@ def sensor_names(study: Study) -> list[str]:
 
 def diag_fields(study: Study) -> tuple[str, ...]:
     """``<sensor>_<name>`` of the sensors' per-step diagnostics (e.g. GNSS satellites, HDOP)
-    over every point, in order of appearance (a point without one keeps its fill, NaN)."""
+    over every point, in order of appearance (a point without one keeps its fill, NaN); in a
+    sweep also ``<sensor>_gate_tested`` and ``<sensor>_gate_rejected`` of every gated sensor
+    (:func:`urbannav.sweeps.tasks.gated_sensors`; a point study keeps them with a sensor
+    axis, :data:`POINT_FIELDS`)."""
     out: list[str] = []
     for p in study.points:
-        for inst in build_suite(p.scenario.sensors, p.scenario.montecarlo.dt_s):
-            for n in sensor_models.diagnostic_names(inst):
-                if f"{inst.name}_{n}" not in out:
-                    out.append(f"{inst.name}_{n}")
+        names = [
+            f"{inst.name}_{n}"
+            for inst in build_suite(p.scenario.sensors, p.scenario.montecarlo.dt_s)
+            for n in sensor_models.diagnostic_names(inst)
+        ]
+        if not study.full:
+            names += [f"{g}_gate_{c}" for g in gated_sensors(p.scenario) for c in GATE_COUNTS]
+        out += [n for n in names if n not in out]
     return tuple(out)
 
 

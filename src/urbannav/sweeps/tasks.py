@@ -42,6 +42,20 @@ POINT_FIELDS = (
 )
 
 
+def gated_sensors(scenario) -> list[str]:
+    """The enabled sensors of ``scenario`` with an innovation gate (``gate_sigma`` or
+    ``gate_probability`` set), by name. A sweep keeps their counts per sensor as
+    ``<sensor>_gate_tested`` and ``<sensor>_gate_rejected`` (axes, run, time), the gate
+    counts of the closed loop's record (``sim.closed_loop.Record``: acquisitions tested and
+    rejected from the start to each record); a point study keeps the record's
+    ``gate_tested`` / ``gate_rejected`` with their ``sensor`` axis instead."""
+    return [
+        name
+        for name, sec in scenario.sensors.items()
+        if sec.enabled and (sec.gate_sigma is not None or sec.gate_probability is not None)
+    ]
+
+
 def task_key(fingerprint: str, index: tuple[int, ...], start: int) -> str:
     """A stable, unique name of a task (Dask key, log entry)."""
     return f"urbannav-{fingerprint[:12]}-" + "-".join(str(i) for i in index) + f"-r{start}"
@@ -159,6 +173,12 @@ def compute_task(payload: dict, cache: TaskCache | None = None) -> dict[str, np.
     if "diag" in rec:  # the sensors' per-step diagnostics (GNSS): one array per name
         for c, (sensor, name) in enumerate(diagnostic_names(model)):
             out[f"{sensor}_{name}"] = rec["diag"][:, :, c]
+    if not payload.get("full") and "gate_tested" in rec:  # a sweep: the gates' counts by name
+        order = [inst.name for inst in model.suite]
+        for name in gated_sensors(model.scenario):
+            c = order.index(name)
+            out[f"{name}_gate_tested"] = rec["gate_tested"][:, :, c]
+            out[f"{name}_gate_rejected"] = rec["gate_rejected"][:, :, c]
     return out
 
 
