@@ -178,6 +178,10 @@ def diag_fields(study: Study) -> tuple[str, ...]:
 def fingerprint(study: Study) -> str:
     """Hash of everything that determines the arrays (points' scenarios, axes, micro-batch)."""
     text = study.fingerprint_text() + f"\n#micro={MICRO_BATCH}"
+    if not study.full and any(gated_sensors(p.scenario) for p in study.points):
+        # a gated sweep's store holds the gates' counts (fourteenth session on): a folder made
+        # before, without them, is another study to --resume (one line, exit 2; no traceback)
+        text += "\n#gate_counts"
     return text_digest(text)
 
 
