@@ -17,11 +17,25 @@ diagnostics, air-relative speeds.
 from __future__ import annotations
 
 import abc
+import math
 from typing import Any, ClassVar
 
 import jax.numpy as jnp
 
+from urbannav.errors import InputError
 from urbannav.measurement import MeasModel
+
+
+def positive_sigma(value: Any, field_: str, what: str, unit: str) -> float:
+    """``value`` as a float sigma of a model's own noise key, or :class:`InputError` naming
+    ``field_``: "``what`` must be a number (``unit``)" for a non-number (a bool included),
+    "... must be finite and positive" for NaN, an infinity or ``<= 0``."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise InputError(f"{what} must be a number ({unit})", field=field_, value=value)
+    v = float(value)
+    if not math.isfinite(v) or v <= 0:
+        raise InputError(f"{what} must be finite and positive", field=field_, value=v)
+    return v
 
 
 def class_index(env):

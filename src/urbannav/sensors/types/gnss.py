@@ -65,7 +65,6 @@ of the nominal constellations; relative paths from the working directory), ``mas
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 from typing import Any, Literal, NamedTuple
 
@@ -96,7 +95,7 @@ from urbannav.gnss.visibility import (
 )
 from urbannav.measurement import MeasModel
 from urbannav.sensors.types import Resolved, nested
-from urbannav.sensors.types.base import SensorModel, class_index
+from urbannav.sensors.types.base import SensorModel, class_index, positive_sigma
 from urbannav.states import STATE_INDEX
 
 #: the gnss sensor's scenario keys (``nlos`` and ``mask_deg`` are shared with LTE OTDOA)
@@ -295,12 +294,7 @@ def rows(max_sats: int, n_sats: int | None = None) -> int:
 
 
 def _sigma(value: Any, field_: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise InputError("a pseudorange sigma must be a number (m)", field=field_, value=value)
-    v = float(value)
-    if not math.isfinite(v) or v <= 0:
-        raise InputError("a pseudorange sigma must be finite and positive", field=field_, value=v)
-    return v
+    return positive_sigma(value, field_, "a pseudorange sigma", "m")
 
 
 def configure(cfg, d, rate_hz: float, prefix: str) -> Resolved:

@@ -69,7 +69,7 @@ from urbannav.gnss.visibility import receiver_visibility
 from urbannav.measurement import MeasModel
 from urbannav.sensors.types import Resolved, nested
 from urbannav.sensors.types import gnss as _gnss
-from urbannav.sensors.types.base import SensorModel, class_index
+from urbannav.sensors.types.base import SensorModel, class_index, positive_sigma
 from urbannav.states import STATE_INDEX
 from urbannav.vehicle.specific_force import ground_velocity_ned
 
@@ -123,12 +123,7 @@ class VelocityAux(NamedTuple):
 
 
 def _positive(value: Any, field_: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise InputError("a range-rate sigma must be a number (m/s)", field=field_, value=value)
-    v = float(value)
-    if not math.isfinite(v) or v <= 0:
-        raise InputError("a range-rate sigma must be finite and positive", field=field_, value=v)
-    return v
+    return positive_sigma(value, field_, "a range-rate sigma", "m/s")
 
 
 def configure(cfg, d, rate_hz: float, prefix: str) -> Resolved:

@@ -25,7 +25,6 @@ Diagnostics (geometry only): ``towers_received``, ``towers_nlos``.
 from __future__ import annotations
 
 import dataclasses
-import math
 from dataclasses import dataclass
 from typing import Annotated, Any, Literal
 
@@ -41,7 +40,7 @@ from urbannav.gnss.visibility import scene_from_city
 from urbannav.measurement import MeasModel
 from urbannav.sensors.types import Resolved, nested
 from urbannav.sensors.types import table as _table
-from urbannav.sensors.types.base import SensorModel, class_index, class_table
+from urbannav.sensors.types.base import SensorModel, class_index, class_table, positive_sigma
 from urbannav.sensors.types.gnss import POS, _cast, digest, inside
 from urbannav.sensors.types.range import _beacons, _schema_beacons
 
@@ -88,12 +87,7 @@ def _geometry(cfg) -> bool:
 
 
 def _range_sigma(value: Any, field_: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise InputError("the range sigma must be a number (m)", field=field_, value=value)
-    v = float(value)
-    if not math.isfinite(v) or v <= 0:
-        raise InputError("the range sigma must be finite and positive", field=field_, value=v)
-    return v
+    return positive_sigma(value, field_, "the range sigma", "m")
 
 
 def configure(cfg, d, rate_hz: float, prefix: str) -> Resolved:
